@@ -1,0 +1,277 @@
+"""The full plant, models (3)–(4): overdamped beads in traps and untrappable hard objects.
+
+Per substep Δt (Euler–Maruyama):
+
+1. every bead moves by ``Δt F_trap/γ_b`` with the trap force of :class:`~microhands.parameters.TrapSpec`
+   (its trap sits at ``q + z``, the stage position of that substep);
+2. with Brownian motion on, every body gets the thermal kick ``√(2 kT Δt/γ) ξ`` per axis of
+   its body frame (beads isotropic; objects with their anisotropic and rotational drag);
+3. overlaps are removed by equal and opposite contact impulses
+   (:func:`microhands.geometry.resolve_contacts`): the contact forces ``f_ki`` of (3)–(4).
+
+Candidate contact pairs come from a Verlet list (a k-d tree with a skin, rebuilt each frame and
+whenever a body has moved more than half the skin), so the cost grows with the number of bodies,
+not its square. The whole frame runs in one compiled call.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+from numpy.typing import NDArray
+from scipy.spatial import cKDTree
+
+from microhands.actuators import Actuators
+from microhands.config import SimulationSetup
+from microhands.events import Event
+from microhands.geometry import body_labels, pair_depths, resolve_contacts
+from microhands.interface import Command, Measurement
+from microhands.plant import FrameReport
+
+FloatArray = NDArray[np.float64]
+
+VERLET_SKIN_um = 1.0
+"""Extra distance within which body pairs are kept as contact candidates."""
+CONTACT_BEGIN_GAP_um = 0.01
+"""A pair is reported in contact when its gap closes to this (hysteresis: see next)."""
+CONTACT_END_GAP_um = 0.1
+"""A pair in contact is reported apart when its gap opens beyond this."""
+MAX_CONTACT_SWEEPS = 200
+"""Cap on Gauss–Seidel sweeps of the contact solver per substep."""
+
+
+@numba.njit(cache=True)
+def _advance_substeps(
+    start: int,
+    dt: float,
+    position: FloatArray,
+    angle: FloatArray,
+    semi_axes: FloatArray,
+    mobility: FloatArray,
+    trap_stage: FloatArray,
+    stiffness: FloatArray,
+    trap_width: FloatArray,
+    gaussian: bool,
+    brownian: bool,
+    kicks: FloatArray,
+    kick_std: FloatArray,
+    pairs: NDArray[np.int64],
+    reference: FloatArray,
+    half_skin: float,
+    tolerance: float,
+    impulse: FloatArray,
+    max_trap_distance: FloatArray,
+) -> tuple[int, float]:
+    """Substeps ``start`` … until the frame ends or the Verlet list must be rebuilt."""
+    n_sub = trap_stage.shape[0]
+    n_tips = trap_stage.shape[1]
+    n_bodies = position.shape[0]
+    worst = -math.inf
+    for s in range(start, n_sub):
+        for i in range(n_tips):
+            dx = trap_stage[s, i, 0] - position[i, 0]
+            dy = trap_stage[s, i, 1] - position[i, 1]
+            gain = stiffness[i] * mobility[i, 0] * dt
+            if gaussian:
+                gain *= math.exp(-0.5 * (dx * dx + dy * dy) / (trap_width[i] * trap_width[i]))
+            position[i, 0] += gain * dx
+            position[i, 1] += gain * dy
+        if brownian:
+            for b in range(n_bodies):
+                c = math.cos(angle[b])
+                sn = math.sin(angle[b])
+                ex = kick_std[b, 0] * kicks[s, b, 0]
+                ey = kick_std[b, 1] * kicks[s, b, 1]
+                position[b, 0] += c * ex - sn * ey
+                position[b, 1] += sn * ex + c * ey
+                angle[b] += kick_std[b, 2] * kicks[s, b, 2]
+        left = resolve_contacts(
+            position, angle, semi_axes, mobility, pairs, tolerance, MAX_CONTACT_SWEEPS, impulse
+        )
+        if left > worst:
+            worst = left
+        for i in range(n_tips):
+            dx = trap_stage[s, i, 0] - position[i, 0]
+            dy = trap_stage[s, i, 1] - position[i, 1]
+            d = math.sqrt(dx * dx + dy * dy)
+            if d > max_trap_distance[i]:
+                max_trap_distance[i] = d
+        for b in range(n_bodies):
+            mx = position[b, 0] - reference[b, 0]
+            my = position[b, 1] - reference[b, 1]
+            if mx * mx + my * my > half_skin * half_skin:
+                return s + 1, worst
+    return n_sub, worst
+
+
+class ContactPlant:
+    """Beads, objects, traps and stage with hard-body contacts and Brownian motion.
+
+    Parameters
+    ----------
+    setup
+        The run's set-up (rig, layout, timing).
+    rng
+        Source of the thermal noise.
+    """
+
+    def __init__(self, setup: SimulationSetup, rng: np.random.Generator) -> None:
+        rig, layout = setup.rig, setup.layout
+        medium = rig.medium
+        self._rng = rng
+        self._brownian = rig.brownian
+        self._gaussian = rig.trap.profile == "gaussian"
+        self._tolerance = rig.contact_tolerance_um
+        n_tips, n_obj = len(layout.fingertips), len(layout.objects)
+        self.n_fingertips, self.n_objects = n_tips, n_obj
+        self._labels = body_labels(n_tips, n_obj)
+
+        power = np.array(
+            [rig.trap.power_W if t.trap_power_W is None else t.trap_power_W for t in layout.fingertips]
+        )
+        self.stiffness_pN_per_um = power * rig.trap.stiffness_per_power_pN_per_um_per_W
+        bead_drag = rig.bead.drag_pN_s_per_um(medium)
+        self.bead_drag_pN_s_per_um = bead_drag
+        self._trap_width = np.full(n_tips, rig.bead.radius_um)
+        self._escape_distance = rig.trap.escape_distance_factor * rig.bead.radius_um
+
+        object_drag = np.array([o.drag(medium) for o in layout.objects]).reshape(-1, 3)
+        self.object_drag = object_drag
+        self._mobility = np.concatenate(
+            [np.tile([1.0 / bead_drag, 1.0 / bead_drag, 0.0], (n_tips, 1)), 1.0 / object_drag]
+        )
+        self._semi_axes = np.concatenate(
+            [
+                np.full((n_tips, 2), rig.bead.radius_um),
+                np.array([o.semi_axes_um for o in layout.objects], dtype=float).reshape(-1, 2),
+            ]
+        )
+        self._bounding = self._semi_axes.max(axis=1)
+        self.position_um = np.concatenate(
+            [layout.fingertip_position_um, layout.object_position_um]
+        ).copy()
+        self.angle_rad = np.concatenate([np.zeros(n_tips), layout.object_angle_rad])
+
+        frame_s = setup.timing.control_period_s
+        finite = self.stiffness_pN_per_um > 0
+        shortest = bead_drag / self.stiffness_pN_per_um[finite].max() if finite.any() else math.inf
+        self.n_substeps = setup.timing.substeps_for(shortest)
+        self._dt = frame_s / self.n_substeps
+        self._kick_std = np.sqrt(2.0 * medium.kT_pN_um * self._mobility * self._dt)
+        self._frame_s = frame_s
+        initial_trap = layout.fingertip_position_um - np.asarray(rig.stage.initial_position_um)
+        self._actuators = Actuators(rig, initial_trap, frame_s, self.n_substeps)
+        self._escaped = np.zeros(n_tips, dtype=bool)
+        self._in_contact: set[tuple[int, int]] = set()
+        self._pairs = self._candidate_pairs()
+
+    # -- state ------------------------------------------------------------------------------
+    def truth(self, time_s: float) -> Measurement:
+        """The true state as a perfect measurement."""
+        n = self.n_fingertips
+        return Measurement(
+            time_s=time_s,
+            fingertip_position_um=self.position_um[:n].copy(),
+            object_position_um=self.position_um[n:].copy(),
+            object_angle_rad=self.angle_rad[n:].copy(),
+            stage_position_um=self._actuators.realised_stage_position_um,
+            stage_velocity_um_s=self._actuators.stage_velocity_um_s.copy(),
+        )
+
+    def trap_fov_um(self) -> FloatArray:
+        """Actual trap centres in the FOV frame, (F, 2)."""
+        return self._actuators.trap_fov_um.copy()
+
+    def _candidate_pairs(self) -> NDArray[np.int64]:
+        if self.position_um.shape[0] < 2:
+            return np.zeros((0, 2), dtype=np.int64)
+        reach = self._bounding.max() * 2.0 + VERLET_SKIN_um
+        pairs = cKDTree(self.position_um).query_pairs(reach, output_type="ndarray")
+        if pairs.shape[0] == 0:
+            return np.zeros((0, 2), dtype=np.int64)
+        gap = np.linalg.norm(
+            self.position_um[pairs[:, 0]] - self.position_um[pairs[:, 1]], axis=1
+        ) - self._bounding[pairs].sum(axis=1)
+        return np.ascontiguousarray(pairs[gap < VERLET_SKIN_um], dtype=np.int64)
+
+    # -- dynamics ---------------------------------------------------------------------------
+    def advance(self, command: Command, time_s: float) -> FrameReport:
+        """Hold ``command`` for one frame starting at ``time_s``; return forces and events."""
+        actuation = self._actuators.actuate(command, time_s)
+        n_bodies = self.position_um.shape[0]
+        kicks = (
+            self._rng.standard_normal((self.n_substeps, n_bodies, 3))
+            if self._brownian
+            else np.zeros((0, n_bodies, 3))
+        )
+        impulse = np.zeros((n_bodies, 3))
+        max_distance = np.zeros(self.n_fingertips)
+        worst = -math.inf
+        done = 0
+        while done < self.n_substeps:
+            if done > 0:
+                self._pairs = self._candidate_pairs()
+            done, left = _advance_substeps(
+                done, self._dt, self.position_um, self.angle_rad, self._semi_axes, self._mobility,
+                actuation.trap_stage_um, self.stiffness_pN_per_um, self._trap_width,
+                self._gaussian, self._brownian, kicks, self._kick_std, self._pairs,
+                self.position_um.copy(), 0.5 * VERLET_SKIN_um, self._tolerance, impulse,
+                max_distance,
+            )  # fmt: skip
+            worst = max(worst, left)
+        self._pairs = self._candidate_pairs()
+        end_time = time_s + self._frame_s
+        events = actuation.events
+        events += self._escape_events(actuation.trap_stage_um[-1], max_distance, end_time)
+        events += self._contact_events(end_time)
+        if worst > self._tolerance:
+            events.append(Event(time_s=end_time, kind="contact_unresolved", value=worst))
+        force = impulse / self._frame_s
+        n = self.n_fingertips
+        return FrameReport(
+            fingertip_contact_force_pN=force[:n, :2],
+            object_contact_force_pN=force[n:, :2],
+            object_contact_torque_pN_um=force[n:, 2],
+            max_overlap_um=float(worst),
+            events=events,
+        )
+
+    def _escape_events(
+        self, trap_stage_um: FloatArray, max_distance: FloatArray, time_s: float
+    ) -> list[Event]:
+        held = self.stiffness_pN_per_um > 0
+        escaped = held & ~self._escaped & (max_distance > self._escape_distance)
+        end_distance = np.linalg.norm(trap_stage_um - self.position_um[: self.n_fingertips], axis=1)
+        recaptured = self._escaped & (end_distance < self._trap_width)
+        self._escaped = (self._escaped | escaped) & ~recaptured
+        return [
+            Event(time_s=time_s, kind="bead_escape", body=self._labels[i], value=max_distance[i])
+            for i in np.flatnonzero(escaped)
+        ] + [
+            Event(time_s=time_s, kind="bead_recaptured", body=self._labels[i], value=end_distance[i])
+            for i in np.flatnonzero(recaptured)
+        ]
+
+    def _contact_events(self, time_s: float) -> list[Event]:
+        if self._pairs.shape[0] == 0:
+            depth = np.zeros(0)
+        else:
+            depth = pair_depths(self.position_um, self.angle_rad, self._semi_axes, self._pairs)
+        keys = [(int(i), int(j)) for i, j in self._pairs]
+        touching = {k for k, d in zip(keys, depth, strict=True) if d >= -CONTACT_BEGIN_GAP_um}
+        held = {k for k, d in zip(keys, depth, strict=True) if d >= -CONTACT_END_GAP_um}
+        now = touching | (self._in_contact & held)
+        began, ended = sorted(now - self._in_contact), sorted(self._in_contact - now)
+        self._in_contact = now
+        depth_of = dict(zip(keys, depth, strict=True))
+        return [
+            Event(time_s=time_s, kind="contact_begin", body=self._labels[i],
+                  other=self._labels[j], value=float(depth_of[(i, j)]))
+            for i, j in began
+        ] + [
+            Event(time_s=time_s, kind="contact_end", body=self._labels[i],
+                  other=self._labels[j], value=float(depth_of.get((i, j), -math.inf)))
+            for i, j in ended
+        ]  # fmt: skip

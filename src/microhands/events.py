@@ -1,0 +1,44 @@
+"""Discrete events of a run (escapes, contacts, limits), recorded next to the time series."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Literal
+
+EventKind = Literal[
+    "bead_escape",
+    "bead_recaptured",
+    "contact_begin",
+    "contact_end",
+    "stage_limit",
+    "trap_outside_fov",
+    "contact_unresolved",
+]
+
+EVENT_KINDS: tuple[str, ...] = EventKind.__args__  # type: ignore[attr-defined]
+
+
+@dataclass(frozen=True, kw_only=True, slots=True)
+class Event:
+    """Something that happened at one frame.
+
+    Parameters
+    ----------
+    time_s
+        Time of the frame at whose end it was detected.
+    kind
+        One of :data:`EVENT_KINDS`.
+    body
+        Scenario-style name of the (first) body involved, e.g. ``"fingertips[3]"``, or ``""``.
+    other
+        Name of the second body of a contact, or ``""``.
+    value
+        A number that qualifies the event (trap–bead distance in µm for an escape, depth for a
+        contact, position for a stage limit), NaN when none applies.
+    """
+
+    time_s: float
+    kind: EventKind
+    body: str = ""
+    other: str = ""
+    value: float = float("nan")

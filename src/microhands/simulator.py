@@ -1,0 +1,192 @@
+"""The simulator loop: connects a plant, a measurement model and a controller, and records.
+
+Each control frame n (period 1/control_rate_Hz): the plant's true state at ``t_n`` goes through
+the measurement model to the controller, whose command is held (zero-order hold) while the plant
+integrates ``n_substeps`` physics substeps to ``t_{n+1}``.
+"""
+
+from __future__ import annotations
+
+from importlib.metadata import PackageNotFoundError, version
+
+import numpy as np
+from numpy.typing import NDArray
+from rich.progress import Progress
+
+from microhands.config import SimulationSetup
+from microhands.contact_plant import ContactPlant
+from microhands.errors import SimulationError
+from microhands.interface import Command, Controller, RigDescription
+from microhands.measurement import GaussianDelayedMeasurement, MeasurementModel
+from microhands.plant import FrameReport, Plant
+from microhands.result import SimulationResult, describe
+from microhands.rigid_plant import RigidGraspPlant
+
+FloatArray = NDArray[np.float64]
+
+
+def package_version() -> str:
+    """Installed version of microhands."""
+    try:
+        return version("microhands")
+    except PackageNotFoundError:  # pragma: no cover - running from a source tree
+        return "unknown"
+
+
+def make_plant(setup: SimulationSetup, rng: np.random.Generator) -> Plant:
+    """The plant named by ``setup.plant``."""
+    if setup.plant == "rigid":
+        return RigidGraspPlant(setup, rng)
+    return ContactPlant(setup, rng)
+
+
+def _check_command(command: Command, n_fingertips: int, time_s: float) -> None:
+    q = np.asarray(command.trap_position_fov_um)
+    u = np.asarray(command.stage_input_pN)
+    if q.shape != (n_fingertips, 2) or u.shape != (2,):
+        raise SimulationError(
+            f"t={time_s:.4f} s: controller returned trap positions of shape {q.shape} and stage "
+            f"input of shape {u.shape}; expected ({n_fingertips}, 2) and (2,)"
+        )
+    if not (np.isfinite(q).all() and np.isfinite(u).all()):
+        raise SimulationError(f"t={time_s:.4f} s: controller returned a non-finite command")
+
+
+class _Recorder:
+    """Preallocated storage for every ``record_every``-th frame."""
+
+    def __init__(self, n_frames: int, every: int, n_tips: int, n_objects: int) -> None:
+        self.every = every
+        rows = -(-n_frames // every)
+        shape_of = {"axis": 2, "fingertip": n_tips, "object": n_objects}
+        self.time = np.zeros(rows)
+        self.series = {
+            name: np.full((rows, *(shape_of[d] for d in dims)), np.nan)
+            for name, (dims, _, _) in describe().items()
+        }
+        self.telemetry: dict[str, FloatArray] = {}
+        self.rows = rows
+
+    def record(
+        self,
+        frame: int,
+        truth_time: float,
+        state: dict[str, FloatArray],
+        command: Command,
+        report: FrameReport,
+    ) -> None:
+        if frame % self.every:
+            return
+        row = frame // self.every
+        s = self.series
+        self.time[row] = truth_time
+        for name, value in state.items():
+            s[name][row] = value
+        s["u"][row] = command.stage_input_pN
+        s["q"][row] = command.trap_position_fov_um
+        if command.stage_target_um is not None:
+            s["z_desired"][row] = command.stage_target_um
+        s["fingertip_contact_force"][row] = report.fingertip_contact_force_pN
+        s["object_contact_force"][row] = report.object_contact_force_pN
+        s["object_contact_torque"][row] = report.object_contact_torque_pN_um
+        s["max_overlap"][row] = report.max_overlap_um
+        for name, value in command.telemetry.items():
+            value = np.asarray(value, dtype=float)
+            if name not in self.telemetry:
+                self.telemetry[name] = np.full((self.rows, *value.shape), np.nan)
+            self.telemetry[name][row] = value
+
+
+def simulate(
+    setup: SimulationSetup,
+    controller: Controller,
+    *,
+    progress: bool = False,
+    scenario_text: str | None = None,
+    measurement_model: MeasurementModel | None = None,
+) -> SimulationResult:
+    """Run a closed loop and record it.
+
+    Parameters
+    ----------
+    setup
+        Rig, layout, timing, plant kind, measurement spec and seed.
+    controller
+        Anything with ``reset`` and ``step`` (:class:`microhands.interface.Controller`).
+    progress
+        Show a progress bar.
+    scenario_text
+        The scenario file's text, stored in the result for provenance.
+    measurement_model
+        Overrides the model built from ``setup.measurement``.
+
+    Returns
+    -------
+    SimulationResult
+        Time series, events and provenance.
+
+    Raises
+    ------
+    SimulationError
+        When the controller returns a malformed or non-finite command.
+    """
+    plant_rng, measurement_rng = np.random.default_rng(setup.seed).spawn(2)
+    plant = make_plant(setup, plant_rng)
+    sensor = measurement_model or GaussianDelayedMeasurement(setup.measurement, measurement_rng)
+    layout, timing = setup.layout, setup.timing
+    n_tips = len(layout.fingertips)
+    rig = RigDescription(
+        control_period_s=timing.control_period_s,
+        fingertip_hand=layout.fingertip_hand,
+        hand_object=layout.hand_object,
+        fov_um=setup.rig.fov_um,
+    )
+    n_frames = timing.n_frames
+    recorder = _Recorder(n_frames, timing.record_every, n_tips, len(layout.objects))
+    events = []
+    truth = plant.truth(0.0)
+    measurement = sensor.observe(truth)
+    controller.reset(rig, measurement)
+    with Progress(disable=not progress, transient=True) as bar:
+        task = bar.add_task(f"simulating {timing.duration_s:g} s", total=n_frames)
+        for frame in range(n_frames):
+            time_s = frame * timing.control_period_s
+            if frame > 0:
+                truth = plant.truth(time_s)
+                measurement = sensor.observe(truth)
+            command = controller.step(measurement)
+            _check_command(command, n_tips, time_s)
+            state = {
+                "z": truth.stage_position_um,
+                "z_velocity": truth.stage_velocity_um_s,
+                "y": truth.fingertip_position_um,
+                "x": truth.object_position_um,
+                "theta": truth.object_angle_rad,
+                "q_actual": plant.trap_fov_um(),
+            }
+            report = plant.advance(command, time_s)
+            events.extend(report.events)
+            recorder.record(frame, time_s, state, command, report)
+            if progress and frame % 50 == 0:
+                bar.update(task, completed=frame)
+    attrs: dict[str, str | int | float] = {
+        "title": "microhands simulation result",
+        "microhands_version": package_version(),
+        "seed": setup.seed,
+        "plant": setup.plant,
+        "control_period_s": timing.control_period_s,
+        "physics_substeps_per_frame": plant.n_substeps,
+        "physics_dt_s": timing.control_period_s / plant.n_substeps,
+        "record_every": timing.record_every,
+        "units": "length um, time s, force pN, angle rad",
+        "scenario": scenario_text or "",
+    }
+    return SimulationResult(
+        time=recorder.time,
+        series=recorder.series,
+        telemetry=recorder.telemetry,
+        fingertip_hand=layout.fingertip_hand,
+        hand_object=layout.hand_object,
+        events=events,
+        attrs=attrs,
+    )
