@@ -1,0 +1,113 @@
+"""The ``microhands`` command line: ``validate`` and ``run`` scenario files.
+
+Bad input of any kind (see :mod:`microhands.scenario`) prints one line ``error: <message>`` to
+stderr and exits with code 2 before anything is written; a run that fails while it runs
+(:class:`~microhands.errors.SimulationError`) exits with code 1. Results are written atomically,
+so an interrupted or failed run never leaves a partial file.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated, NoReturn
+
+import numpy as np
+import typer
+
+from microhands.config import SimulationSetup
+from microhands.errors import ScenarioError, SimulationError
+from microhands.interface import Controller
+from microhands.scenario import Scenario, load_scenario
+
+BAD_INPUT = 2
+RUN_FAILED = 1
+
+app = typer.Typer(
+    name="microhands",
+    help="Simulate optical micro-hands: validate and run scenario files.",
+    pretty_exceptions_enable=False,
+    add_completion=False,
+    no_args_is_help=True,
+)
+
+ScenarioFile = Annotated[Path, typer.Argument(help="Scenario YAML file.", show_default=False)]
+
+
+def _fail(message: str, code: int = BAD_INPUT) -> NoReturn:
+    """Print ``error: <message>`` (one line) to stderr and exit with ``code``."""
+    typer.echo(f"error: {' '.join(message.split())}", err=True)
+    raise typer.Exit(code)
+
+
+def _prepare(file: Path) -> tuple[Scenario, SimulationSetup, Controller]:
+    """Load, validate and build a scenario, turning every bad input into :func:`_fail`."""
+    try:
+        scenario = load_scenario(file)
+    except ScenarioError as error:
+        _fail(str(error))
+    try:
+        setup = scenario.to_setup()
+        controller = scenario.make_controller(setup)
+    except ScenarioError as error:
+        _fail(f"{file}: {error}")
+    return scenario, setup, controller
+
+
+def _output_path(out: Path | None, scenario: Scenario) -> Path:
+    """The result file: ``--out``, else the scenario's ``output.path``; its folder must exist."""
+    if out is None:
+        if scenario.output.path is None:
+            _fail("no output file: give --out FILE or output.path in the scenario")
+        out = Path(scenario.output.path)
+    if out.is_dir():
+        _fail(f"--out {out}: is a directory")
+    if not out.parent.is_dir():
+        _fail(f"--out {out}: output directory {out.parent} does not exist")
+    return out
+
+
+@app.command()
+def validate(file: ScenarioFile) -> None:
+    """Check a scenario file and print a one-line summary of the run it describes."""
+    from microhands.simulator import make_plant
+
+    scenario, setup, _ = _prepare(file)
+    layout, timing = setup.layout, setup.timing
+    substeps = make_plant(setup, np.random.default_rng(setup.seed)).n_substeps
+    typer.echo(
+        f"{file}: OK: {len(layout.fingertips)} fingertips, {len(layout.hands)} hands, "
+        f"{len(layout.objects)} objects; {setup.plant} plant, {scenario.controller.kind} "
+        f"controller; {timing.n_frames} frames at {timing.control_rate_Hz:g} Hz, "
+        f"{substeps} substeps per frame"
+    )
+
+
+@app.command()
+def run(
+    file: ScenarioFile,
+    out: Annotated[
+        Path | None,
+        typer.Option("--out", "-o", help="Result file (NetCDF); default: output.path."),
+    ] = None,
+    progress: Annotated[
+        bool, typer.Option("--progress/--no-progress", help="Show a progress bar.")
+    ] = True,
+) -> None:
+    """Run a scenario and write its result as NetCDF."""
+    from microhands.simulator import simulate
+
+    scenario, setup, controller = _prepare(file)
+    target = _output_path(out, scenario)
+    try:
+        result = simulate(setup, controller, progress=progress, scenario_text=scenario.to_yaml())
+    except SimulationError as error:
+        _fail(f"{file}: simulation failed: {error}", RUN_FAILED)
+    try:
+        result.save(target)
+    except OSError as error:
+        _fail(f"cannot write {target}: {error.strerror or error}", RUN_FAILED)
+    typer.echo(f"wrote {target} ({len(result.time)} frames, {len(result.events)} events)")
+
+
+if __name__ == "__main__":  # pragma: no cover - `python -m microhands.cli`
+    app()

@@ -1,0 +1,621 @@
+"""Scenario files: the YAML description of a whole run, validated before anything runs.
+
+A scenario has the sections ``physics``, ``rig``, ``bead``, ``objects``, ``hands``,
+``fingertips``, ``controller``, ``timing``, ``measurement``, ``plant``, ``seed`` and ``output``;
+only ``fingertips`` and ``timing`` are required, every other field defaults to the value of the
+matching dataclass in :mod:`microhands.parameters`, :mod:`microhands.layout` or
+:mod:`microhands.config`. Units are those of :mod:`microhands.units` and are part of the key
+names. Example (see ``examples/`` for complete files)::
+
+    objects:
+      - {shape: circle, radius_um: 4.0, position_um: [24.0, 18.0]}
+    hands:
+      - {object: 0, name: pusher}
+    fingertips:
+      - {position_um: [17.45, 18.0], hand: 0}
+    controller: {kind: open_loop, trap_velocity_um_s: [2.0, 0.0]}
+    timing: {duration_s: 3.0}
+    seed: 1
+
+Validation is strict: unknown keys, wrong types (a string for a number; integers are accepted
+for floats), NaN or infinity, non-positive sizes or stiffnesses, vectors that are not pairs,
+references to hands or objects that do not exist and initially overlapping bodies are rejected
+with a one-line :class:`~microhands.errors.ScenarioError` naming the field and the value, e.g.
+``bad.yaml: objects.1.radius_um: must be > 0 (got -1.0)``.
+
+YAML is read as YAML 1.2 reads numbers (``1e-5`` is a float, not a string) and a key repeated
+within one mapping is an error.
+"""
+
+# Field names carry their units (power_W, control_rate_Hz), see microhands.units.
+# ruff: noqa: N815
+
+from __future__ import annotations
+
+import dataclasses
+import re
+from pathlib import Path
+from typing import Annotated, Any, Literal, get_args
+
+import yaml
+from pydantic import (
+    AfterValidator,
+    BaseModel,
+    ConfigDict,
+    Field,
+    ValidationError,
+    field_validator,
+    model_validator,
+)
+from pydantic_core import ErrorDetails
+
+from microhands import geometry
+from microhands.config import MeasurementSpec, PlantKind, SimulationSetup, TimingSpec
+from microhands.errors import ScenarioError
+from microhands.interface import Controller
+from microhands.layout import FingertipSpec, HandSpec, Layout
+from microhands.parameters import (
+    BeadSpec,
+    Medium,
+    ObjectShape,
+    ObjectSpec,
+    RigSpec,
+    StageSpec,
+    TrapProfile,
+    TrapSpec,
+)
+
+__all__ = ["Scenario", "load_scenario", "parse_scenario"]
+
+WATER_RANGE_K = (273.15, 373.15)
+"""Temperatures for which the water viscosity of :mod:`microhands.physics` is defined."""
+
+
+# --- field types ---------------------------------------------------------------------------
+
+
+_NO_VALUE: Any = object()
+"""Marks a :class:`_FieldError` that has no offending value to show."""
+
+
+class _FieldError(ValueError):
+    """A validator's complaint about a field below the model being validated."""
+
+    def __init__(self, path: str, message: str, value: Any = _NO_VALUE) -> None:
+        super().__init__(message)
+        self.path, self.message, self.value = path, message, value
+
+
+def _pair(value: list[Any]) -> list[Any]:
+    if len(value) != 2:
+        raise ValueError("must have exactly 2 items")
+    return value
+
+
+Positive = Annotated[float, Field(gt=0)]
+NonNegative = Annotated[float, Field(ge=0)]
+Vec2 = Annotated[list[float], AfterValidator(_pair)]
+PositiveVec2 = Annotated[list[Positive], AfterValidator(_pair)]
+Count = Annotated[int, Field(ge=1)]
+Index = Annotated[int, Field(ge=0)]
+
+
+def _default(cls: type, name: str) -> Any:
+    """Default of a dataclass field, tuples turned into lists (the scenario's vectors)."""
+
+    def listed(value: Any) -> Any:
+        return [listed(v) for v in value] if isinstance(value, tuple) else value
+
+    return listed(next(f.default for f in dataclasses.fields(cls) if f.name == name))
+
+
+def _tupled(value: Any) -> Any:
+    """Lists turned into tuples, recursively (the dataclasses' vectors)."""
+    if isinstance(value, dict):
+        return {k: _tupled(v) for k, v in value.items()}
+    return tuple(_tupled(v) for v in value) if isinstance(value, list) else value
+
+
+class _Section(BaseModel):
+    """Base of every section: no unknown keys, no type coercion, no NaN or infinity."""
+
+    model_config = ConfigDict(extra="forbid", strict=True, allow_inf_nan=False, frozen=True)
+
+
+# --- sections ------------------------------------------------------------------------------
+
+
+class PhysicsSection(_Section):
+    """Medium and physics switches (:class:`~microhands.parameters.Medium`, RigSpec flags)."""
+
+    temperature_K: Positive = _default(Medium, "temperature_K")
+    viscosity_pN_s_per_um2: Positive | None = None
+    brownian: bool = _default(RigSpec, "brownian")
+    contact_tolerance_um: Positive = _default(RigSpec, "contact_tolerance_um")
+
+    @model_validator(mode="after")
+    def _water(self) -> PhysicsSection:
+        low, high = WATER_RANGE_K
+        if self.viscosity_pN_s_per_um2 is None and not low <= self.temperature_K <= high:
+            raise _FieldError(
+                "temperature_K",
+                f"water viscosity needs {low}–{high} K; give viscosity_pN_s_per_um2",
+                self.temperature_K,
+            )
+        return self
+
+
+class TrapSection(_Section):
+    """Optical traps, :class:`~microhands.parameters.TrapSpec`."""
+
+    power_W: Positive = _default(TrapSpec, "power_W")
+    stiffness_per_power_pN_per_um_per_W: Positive = _default(
+        TrapSpec, "stiffness_per_power_pN_per_um_per_W"
+    )
+    profile: TrapProfile = _default(TrapSpec, "profile")
+    speed_limit_um_s: Positive | None = None
+    escape_distance_factor: Positive = _default(TrapSpec, "escape_distance_factor")
+
+
+class StageSection(_Section):
+    """Motorised stage, :class:`~microhands.parameters.StageSpec`."""
+
+    mass_pN_s2_per_um: PositiveVec2 = _default(StageSpec, "mass_pN_s2_per_um")
+    damping_pN_s_per_um: PositiveVec2 = _default(StageSpec, "damping_pN_s_per_um")
+    range_um: Annotated[list[Vec2], AfterValidator(_pair)] = _default(StageSpec, "range_um")
+    resolution_um: Positive = _default(StageSpec, "resolution_um")
+    quantize: bool = _default(StageSpec, "quantize")
+    initial_position_um: Vec2 = _default(StageSpec, "initial_position_um")
+    initial_velocity_um_s: Vec2 = _default(StageSpec, "initial_velocity_um_s")
+
+    @model_validator(mode="after")
+    def _in_range(self) -> StageSection:
+        for axis, ((low, high), z) in enumerate(
+            zip(self.range_um, self.initial_position_um, strict=True)
+        ):
+            if not low < high:
+                raise _FieldError(f"range_um.{axis}", "min must be < max", [low, high])
+            if not low <= z <= high:
+                raise _FieldError(
+                    f"initial_position_um.{axis}", f"outside the stage range [{low}, {high}]", z
+                )
+        return self
+
+
+class RigSection(_Section):
+    """Traps, stage and field of view."""
+
+    trap: TrapSection = Field(default_factory=TrapSection)
+    stage: StageSection = Field(default_factory=StageSection)
+    fov_um: PositiveVec2 = _default(RigSpec, "fov_um")
+
+
+class BeadSection(_Section):
+    """The fingertips' beads, :class:`~microhands.parameters.BeadSpec`."""
+
+    radius_um: Positive = _default(BeadSpec, "radius_um")
+    density_kg_per_m3: Positive = _default(BeadSpec, "density_kg_per_m3")
+    refractive_index: Positive = _default(BeadSpec, "refractive_index")
+    height_um: Positive | None = None
+
+    @model_validator(mode="after")
+    def _above_wall(self) -> BeadSection:
+        if self.height_um is not None and self.height_um <= self.radius_um:
+            raise _FieldError("height_um", "must exceed radius_um", self.height_um)
+        return self
+
+
+class ObjectSection(_Section):
+    """One target object: a circle of ``radius_um`` or an ellipse of ``semi_axes_um``."""
+
+    shape: ObjectShape = _default(ObjectSpec, "shape")
+    radius_um: Positive | None = None
+    semi_axes_um: PositiveVec2 | None = None
+    position_um: Vec2
+    angle_rad: float = _default(ObjectSpec, "angle_rad")
+    height_um: Positive | None = None
+    density_kg_per_m3: Positive = _default(ObjectSpec, "density_kg_per_m3")
+
+    @model_validator(mode="after")
+    def _size(self) -> ObjectSection:
+        needed, other = ("radius_um", "semi_axes_um")
+        if self.shape == "ellipse":
+            needed, other = other, needed
+        if getattr(self, needed) is None:
+            raise _FieldError(needed, f"required when shape is {self.shape}")
+        if getattr(self, other) is not None:
+            raise _FieldError(
+                other, f"not allowed when shape is {self.shape}", getattr(self, other)
+            )
+        if self.height_um is not None and self.height_um <= min(self.semi_axes):
+            raise _FieldError("height_um", "must exceed the smallest semi-axis", self.height_um)
+        return self
+
+    @property
+    def semi_axes(self) -> tuple[float, float]:
+        """(a, b) of the object, (r, r) for a circle."""
+        if self.semi_axes_um is not None:
+            return self.semi_axes_um[0], self.semi_axes_um[1]
+        r = float(self.radius_um or 0.0)
+        return r, r
+
+
+class HandSection(_Section):
+    """A micro-hand, :class:`~microhands.layout.HandSpec`."""
+
+    object: Index
+    name: str = ""
+
+
+class FingertipSection(_Section):
+    """A fingertip, :class:`~microhands.layout.FingertipSpec` (``hand: null`` for none)."""
+
+    position_um: Vec2
+    hand: Index | None = None
+    trap_power_W: NonNegative | None = None
+
+
+class _ControllerSection(_Section):
+    """Base of the controller choices; a new ``kind`` subclasses it and joins the union below."""
+
+    def check(self, n_fingertips: int) -> None:
+        """Raise :class:`_FieldError` if the controller does not fit the layout."""
+
+    def build(self, setup: SimulationSetup) -> Controller:
+        """Return a fresh controller for ``setup``."""
+        raise NotImplementedError
+
+
+class HoldControllerSection(_ControllerSection):
+    """Traps stay where they start, no stage drive."""
+
+    kind: Literal["hold"] = "hold"
+
+    def build(self, setup: SimulationSetup) -> Controller:
+        from microhands.controllers import HoldController
+
+        return HoldController()
+
+
+class OpenLoopControllerSection(_ControllerSection):
+    """Traps move at constant velocities, constant stage drive.
+
+    ``trap_velocity_um_s`` is one ``[vx, vy]`` for every fingertip or one per fingertip.
+    """
+
+    kind: Literal["open_loop"] = "open_loop"
+    trap_velocity_um_s: list[Vec2]
+    stage_input_pN: Vec2 = [0.0, 0.0]
+
+    @field_validator("trap_velocity_um_s", mode="before")
+    @classmethod
+    def _one_for_all(cls, value: Any) -> Any:
+        if isinstance(value, list) and not any(isinstance(v, list) for v in value):
+            return [value]
+        return value
+
+    def check(self, n_fingertips: int) -> None:
+        if len(self.trap_velocity_um_s) not in (1, n_fingertips):
+            raise _FieldError(
+                "trap_velocity_um_s",
+                f"needs one [vx, vy] for all or one per fingertip ({n_fingertips})",
+                self.trap_velocity_um_s,
+            )
+
+    def build(self, setup: SimulationSetup) -> Controller:
+        import numpy as np
+
+        from microhands.controllers import OpenLoopController
+
+        velocity = np.array(self.trap_velocity_um_s, dtype=float)
+        return OpenLoopController(
+            trap_velocity_um_s=np.broadcast_to(velocity, (len(setup.layout.fingertips), 2)).copy(),
+            stage_input_pN=np.array(self.stage_input_pN, dtype=float),
+        )
+
+
+ControllerSection = Annotated[
+    HoldControllerSection | OpenLoopControllerSection, Field(discriminator="kind")
+]
+_CONTROLLER_KINDS = {
+    get_args(model.model_fields["kind"].annotation)[0]
+    for model in get_args(get_args(ControllerSection)[0])
+}
+
+
+class TimingSection(_Section):
+    """Run length and time steps, :class:`~microhands.config.TimingSpec`."""
+
+    duration_s: Positive
+    control_rate_Hz: Positive = _default(TimingSpec, "control_rate_Hz")
+    substeps: Count | None = None
+    record_every: Count = _default(TimingSpec, "record_every")
+
+    @model_validator(mode="after")
+    def _one_frame(self) -> TimingSection:
+        if self.duration_s * self.control_rate_Hz < 1.0 - 1e-9:
+            raise _FieldError("duration_s", "shorter than one control frame", self.duration_s)
+        return self
+
+
+class MeasurementSection(_Section):
+    """Measurement model, :class:`~microhands.config.MeasurementSpec`."""
+
+    position_noise_um: NonNegative = _default(MeasurementSpec, "position_noise_um")
+    angle_noise_rad: NonNegative = _default(MeasurementSpec, "angle_noise_rad")
+    latency_frames: Annotated[int, Field(ge=0)] = _default(MeasurementSpec, "latency_frames")
+
+
+class OutputSection(_Section):
+    """Where ``microhands run`` writes its result (relative to the working directory)."""
+
+    path: Annotated[str, Field(min_length=1)] | None = None
+
+
+# --- the scenario --------------------------------------------------------------------------
+
+
+class Scenario(_Section):
+    """A whole run as read from a scenario file; see the module docstring."""
+
+    physics: PhysicsSection = Field(default_factory=PhysicsSection)
+    rig: RigSection = Field(default_factory=RigSection)
+    bead: BeadSection = Field(default_factory=BeadSection)
+    objects: list[ObjectSection] = []
+    hands: list[HandSection] = []
+    fingertips: Annotated[list[FingertipSection], Field(min_length=1)]
+    controller: ControllerSection = Field(default_factory=HoldControllerSection)
+    timing: TimingSection
+    measurement: MeasurementSection = Field(default_factory=MeasurementSection)
+    plant: PlantKind = "contact"
+    seed: Index = 0
+    output: OutputSection = Field(default_factory=OutputSection)
+
+    @model_validator(mode="after")
+    def _references(self) -> Scenario:
+        for i, tip in enumerate(self.fingertips):
+            if tip.hand is not None and tip.hand >= len(self.hands):
+                raise _FieldError(
+                    f"fingertips.{i}.hand", f"no such hand, {len(self.hands)} defined", tip.hand
+                )
+        for k, hand in enumerate(self.hands):
+            if hand.object >= len(self.objects):
+                raise _FieldError(
+                    f"hands.{k}.object",
+                    f"no such object, {len(self.objects)} defined",
+                    hand.object,
+                )
+            if not any(tip.hand == k for tip in self.fingertips):
+                raise _FieldError(f"hands.{k}", "no fingertip belongs to this hand")
+        try:
+            self.controller.check(len(self.fingertips))
+        except _FieldError as error:
+            raise _FieldError(f"controller.{error.path}", error.message, error.value) from None
+        return self
+
+    def to_setup(self) -> SimulationSetup:
+        """Build the simulator's set-up.
+
+        Returns
+        -------
+        SimulationSetup
+            Rig, layout, timing, measurement model, plant kind and seed.
+
+        Raises
+        ------
+        ScenarioError
+            If the layout is inadmissible, e.g. two bodies overlap initially.
+        """
+        physics = self.physics
+        rig = RigSpec(
+            medium=Medium(
+                temperature_K=physics.temperature_K,
+                viscosity_pN_s_per_um2=physics.viscosity_pN_s_per_um2,
+            ),
+            bead=BeadSpec(**self.bead.model_dump()),
+            trap=TrapSpec(**self.rig.trap.model_dump()),
+            stage=StageSpec(**_tupled(self.rig.stage.model_dump())),
+            fov_um=_tupled(self.rig.fov_um),
+            brownian=physics.brownian,
+            contact_tolerance_um=physics.contact_tolerance_um,
+        )
+        objects = tuple(
+            ObjectSpec(
+                shape=o.shape,
+                semi_axes_um=o.semi_axes,
+                position_um=_tupled(o.position_um),
+                angle_rad=o.angle_rad,
+                height_um=o.height_um,
+                density_kg_per_m3=o.density_kg_per_m3,
+            )
+            for o in self.objects
+        )
+        try:
+            layout = Layout(
+                fingertips=tuple(FingertipSpec(**_tupled(t.model_dump())) for t in self.fingertips),
+                objects=objects,
+                hands=tuple(HandSpec(**h.model_dump()) for h in self.hands),
+            )
+        except ValueError as error:
+            raise ScenarioError(str(error)) from None
+        overlaps = geometry.find_overlaps(layout, rig)
+        if overlaps:
+            raise ScenarioError("initial overlap: " + "; ".join(overlaps))
+        return SimulationSetup(
+            rig=rig,
+            layout=layout,
+            timing=TimingSpec(**self.timing.model_dump()),
+            measurement=MeasurementSpec(**self.measurement.model_dump()),
+            plant=self.plant,
+            seed=self.seed,
+        )
+
+    def make_controller(self, setup: SimulationSetup) -> Controller:
+        """Return a fresh controller of the kind the scenario names, sized for ``setup``."""
+        return self.controller.build(setup)
+
+    def to_yaml(self) -> str:
+        """Return the scenario as YAML with every default spelled out.
+
+        ``parse_scenario(s.to_yaml()) == s`` for every scenario ``s``.
+        """
+        data = self.model_dump(mode="json")
+        return yaml.safe_dump(data, sort_keys=False, default_flow_style=None, allow_unicode=True)
+
+
+# --- reading -------------------------------------------------------------------------------
+
+
+class _Loader(yaml.SafeLoader):
+    """Safe YAML loader that reads ``1e-5`` as a float and rejects repeated keys."""
+
+    def construct_mapping(self, node: yaml.MappingNode, deep: bool = False) -> dict[Any, Any]:
+        seen: set[Any] = set()
+        for key_node, _ in node.value:
+            key = self.construct_object(key_node, deep=True)
+            if isinstance(key, str) and key in seen:
+                raise yaml.constructor.ConstructorError(
+                    None, None, f"duplicate key {key!r}", key_node.start_mark
+                )
+            if isinstance(key, str):
+                seen.add(key)
+        return super().construct_mapping(node, deep=deep)
+
+
+_Loader.add_implicit_resolver(
+    "tag:yaml.org,2002:float",
+    re.compile(r"^[-+]?(?:[0-9][0-9_]*(?:\.[0-9_]*)?|\.[0-9_]+)[eE][-+]?[0-9]+$"),
+    list("-+0123456789."),
+)
+
+_MESSAGES = {
+    "extra_forbidden": "unknown key",
+    "missing": "required key is missing",
+    "greater_than": "must be > {gt}",
+    "greater_than_equal": "must be >= {ge}",
+    "finite_number": "must be finite",
+    "float_type": "must be a number",
+    "int_type": "must be an integer",
+    "bool_type": "must be true or false",
+    "string_type": "must be a string",
+    "string_too_short": "must not be empty",
+    "list_type": "must be a list",
+    "model_type": "must be a mapping",
+    "too_short": "must have at least {min_length} item(s)",
+    "literal_error": "must be {expected}",
+    "union_tag_invalid": "unknown kind, expected one of {expected_tags}",
+    "union_tag_not_found": "required key is missing",
+}
+_VALUELESS = frozenset({"extra_forbidden", "missing", "union_tag_not_found"})
+
+
+def _show(value: Any) -> str:
+    """A value as the file would spell it, cut to 60 characters."""
+    if value is None or isinstance(value, bool):
+        return {None: "null", True: "true", False: "false"}[value]
+    text = repr(value)
+    return text if len(text) <= 60 else text[:57] + "..."
+
+
+def _plain(value: Any) -> Any:
+    """``0.0`` → ``0`` in messages such as ``must be > 0``."""
+    return int(value) if isinstance(value, float) and value.is_integer() else value
+
+
+def _describe(error: ErrorDetails) -> str:
+    """``<dotted.path>: <message> (got <value>)`` for one pydantic error."""
+    loc = [str(part) for part in error["loc"]]
+    if loc[:1] == ["controller"] and loc[1:2] and loc[1] in _CONTROLLER_KINDS:
+        del loc[1]  # the union's tag, not a key of the file
+    kind, ctx, value = error["type"], error.get("ctx", {}), error["input"]
+    cause = ctx.get("error")
+    if isinstance(cause, _FieldError):
+        loc += cause.path.split(".")
+        message, value = cause.message, cause.value
+    elif kind == "value_error":
+        message = str(cause)
+    elif kind in _MESSAGES:
+        message = _MESSAGES[kind].format(**{k: _plain(v) for k, v in ctx.items()})
+    else:
+        message = error["msg"]
+    if kind.startswith("union_tag"):
+        loc.append("kind")
+        value = ctx.get("tag")
+    got = "" if kind in _VALUELESS or value is _NO_VALUE else f" (got {_show(value)})"
+    return f"{'.'.join(loc) or '<top level>'}: {message}{got}"
+
+
+def parse_scenario(text: str, *, source: str = "<string>") -> Scenario:
+    """Parse and validate scenario YAML.
+
+    Parameters
+    ----------
+    text
+        The YAML text.
+    source
+        Name used at the start of error messages (the file name).
+
+    Returns
+    -------
+    Scenario
+        The validated scenario.
+
+    Raises
+    ------
+    ScenarioError
+        One line naming the field and the value, for YAML that is not valid, not a mapping, or
+        that fails validation (the first failure is reported, with the count of the others).
+    """
+    try:
+        data = yaml.load(text, Loader=_Loader)
+    except yaml.MarkedYAMLError as error:
+        mark = error.problem_mark
+        where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
+        raise ScenarioError(f"{source}: not valid YAML: {error.problem}{where}") from None
+    except yaml.YAMLError as error:
+        raise ScenarioError(f"{source}: not valid YAML: {' '.join(str(error).split())}") from None
+    if data is None:
+        raise ScenarioError(f"{source}: empty file, not a scenario")
+    if not isinstance(data, dict):
+        raise ScenarioError(
+            f"{source}: not a scenario: expected a mapping of sections (got {_show(data)})"
+        )
+    try:
+        return Scenario.model_validate(data)
+    except ValidationError as error:
+        errors = error.errors()
+        more = f" [and {len(errors) - 1} more error(s)]" if len(errors) > 1 else ""
+        line = " ".join(_describe(errors[0]).split())
+        raise ScenarioError(f"{source}: {line}{more}") from None
+
+
+def load_scenario(path: str | Path) -> Scenario:
+    """Read and validate a scenario file.
+
+    Parameters
+    ----------
+    path
+        The YAML file.
+
+    Returns
+    -------
+    Scenario
+        The validated scenario.
+
+    Raises
+    ------
+    ScenarioError
+        If the file cannot be read or is not a valid scenario (see :func:`parse_scenario`).
+    """
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise ScenarioError(f"{path}: no such file") from None
+    except IsADirectoryError:
+        raise ScenarioError(f"{path}: is a directory, not a scenario file") from None
+    except UnicodeDecodeError:
+        raise ScenarioError(f"{path}: not a YAML file (not UTF-8 text)") from None
+    except OSError as error:
+        raise ScenarioError(f"{path}: cannot read ({error.strerror})") from None
+    return parse_scenario(text, source=str(path))
