@@ -18,6 +18,11 @@ Euler–Maruyama on a trapped bead over-estimates ⟨x²⟩ by a factor 1/(1 −
 per γ/κ keep that bias at 1.3 % and the deterministic relaxation error below 1.3 % per step.
 """
 
+RK4_SUBSTEPS_PER_RELAXATION_TIME = 8
+"""Substeps per relaxation time for the deterministic RK4 integration of the rigid-grasp plant:
+its local error per step is ~ (Δt/τ)⁵/120 ≈ 2e-7, far below anything the controller sees.
+"""
+
 
 @dataclass(frozen=True, kw_only=True, slots=True)
 class TimingSpec:
@@ -52,14 +57,26 @@ class TimingSpec:
         """Number of control frames in the run."""
         return int(math.floor(self.duration_s * self.control_rate_Hz + 1e-9))
 
-    def substeps_for(self, shortest_relaxation_time_s: float) -> int:
-        """Substeps per frame for a plant whose fastest relaxation time is the one given."""
+    def substeps_for(
+        self,
+        shortest_relaxation_time_s: float,
+        per_relaxation_time: int = SUBSTEPS_PER_RELAXATION_TIME,
+    ) -> int:
+        """Substeps per frame for a plant whose fastest relaxation time is the one given.
+
+        Parameters
+        ----------
+        shortest_relaxation_time_s
+            Fastest relaxation time of the plant (``inf``: nothing relaxes, one substep).
+        per_relaxation_time
+            Substeps wanted per relaxation time (depends on the integrator).
+        """
         if self.substeps is not None:
             return self.substeps
         if not math.isfinite(shortest_relaxation_time_s):
             return 1
         per_frame = self.control_period_s / shortest_relaxation_time_s
-        return max(1, math.ceil(per_frame * SUBSTEPS_PER_RELAXATION_TIME))
+        return max(1, math.ceil(per_frame * per_relaxation_time))
 
 
 @dataclass(frozen=True, kw_only=True, slots=True)

@@ -241,6 +241,8 @@ class ContactPlant:
     def _escape_events(
         self, trap_stage_um: FloatArray, max_distance: FloatArray, time_s: float
     ) -> list[Event]:
+        if not self._gaussian:  # a linear trap has no edge to escape over
+            return []
         held = self.stiffness_pN_per_um > 0
         escaped = held & ~self._escaped & (max_distance > self._escape_distance)
         end_distance = np.linalg.norm(trap_stage_um - self.position_um[: self.n_fingertips], axis=1)

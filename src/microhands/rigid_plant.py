@@ -11,7 +11,10 @@ with ``B_ok = R diag(γ_x, γ_y) Rᵀ`` the object's drag in the stage frame and
 drag. Fingertips of no hand are single beads in their traps; objects of no hand only diffuse.
 The trap force is always linear here, whatever the rig's profile: this is the model in which the
 paper's stability theorem holds. Integration: classical Runge–Kutta (RK4) per substep, traps and
-stage held over the substep, plus an Euler–Maruyama thermal kick when Brownian motion is on.
+stage held over the substep, plus an Euler–Maruyama thermal kick when Brownian motion is on
+(:data:`~microhands.config.RK4_SUBSTEPS_PER_RELAXATION_TIME` substeps per relaxation time: exact
+enough for the deterministic theorem; thermal fluctuations are only approximate here, their
+variance off by about Δt/2τ ≈ 6 %; use the contact plant for thermal physics).
 """
 
 from __future__ import annotations
@@ -20,7 +23,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from microhands.actuators import Actuators
-from microhands.config import SimulationSetup
+from microhands.config import RK4_SUBSTEPS_PER_RELAXATION_TIME, SimulationSetup
 from microhands.interface import Command, Measurement
 from microhands.layout import NO_HAND
 from microhands.plant import FrameReport
@@ -89,7 +92,9 @@ class RigidGraspPlant:
         relax = [gamma_f / self.stiffness_pN_per_um.max()] if self.stiffness_pN_per_um.any() else []
         held = stiff_per_object > 0
         relax += list(self.body_drag.min(axis=1)[held] / stiff_per_object[held])
-        self.n_substeps = setup.timing.substeps_for(min(relax) if relax else np.inf)
+        self.n_substeps = setup.timing.substeps_for(
+            min(relax) if relax else np.inf, RK4_SUBSTEPS_PER_RELAXATION_TIME
+        )
         frame_s = setup.timing.control_period_s
         self._frame_s = frame_s
         self._dt = frame_s / self.n_substeps

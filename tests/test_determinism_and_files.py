@@ -1,0 +1,66 @@
+"""Same seed, same result, bit for bit; result files round-trip and open with xarray alone."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import xarray as xr
+
+from microhands.controllers import OpenLoopController
+from microhands.parameters import ObjectSpec, RigSpec
+from microhands.result import load_result
+from microhands.simulator import simulate
+from tests.conftest import FOV_CENTRE, grasp_layout, make_setup
+
+
+def _run(seed: int, plant: str = "contact"):
+    obj = ObjectSpec(shape="ellipse", semi_axes_um=(4.5, 3.5), position_um=FOV_CENTRE)
+    layout = grasp_layout(object_spec=obj, n_fingers=3, clearance_um=0.005)
+    setup = make_setup(layout, duration_s=0.5, rig=RigSpec(), seed=seed, plant=plant)
+    controller = OpenLoopController(
+        trap_velocity_um_s=np.array([1.0, 0.5]), stage_input_pN=np.array([0.2, 0.0])
+    )
+    return simulate(setup, controller, scenario_text="# test scenario\n")
+
+
+@pytest.mark.parametrize("plant", ["contact", "rigid"])
+def test_same_seed_same_result_bit_for_bit(plant: str) -> None:
+    a, b, c = _run(1, plant), _run(1, plant), _run(2, plant)
+    for name in a.series:
+        np.testing.assert_array_equal(a[name], b[name], err_msg=name)
+    assert a.events == b.events
+    assert not np.array_equal(a["x"], c["x"])  # the seed matters
+
+
+def test_result_file_round_trip(tmp_path) -> None:
+    result = _run(3)
+    assert result.events  # something to round-trip
+    path = result.save(tmp_path / "run.nc")
+    back = load_result(path)
+    for name in result.series:
+        np.testing.assert_array_equal(result[name], back[name], err_msg=name)
+    np.testing.assert_array_equal(result.time, back.time)
+    np.testing.assert_array_equal(result.fingertip_hand, back.fingertip_hand)
+    assert back.events == result.events
+    assert back.attrs["scenario"] == "# test scenario\n"
+    assert [p.name for p in tmp_path.iterdir()] == ["run.nc"]  # no temporary left behind
+
+
+def test_result_file_is_self_describing(tmp_path) -> None:
+    path = _run(4).save(tmp_path / "run.nc")
+    with xr.open_dataset(path) as ds:
+        assert {"time", "fingertip", "object", "axis"} <= set(ds.sizes)
+        for name in ("z", "z_desired", "u", "y", "q", "x", "theta", "fingertip_hand"):
+            assert name in ds, name
+        assert ds["y"].dims == ("time", "fingertip", "axis")
+        assert ds["z"].attrs["units"] == "um"
+        assert ds["u"].attrs["units"] == "pN"
+        assert int(ds.attrs["seed"]) == 4
+        assert ds.attrs["microhands_version"]
+        assert ds.attrs["scenario"] == "# test scenario\n"
+        assert (ds["fingertip_hand"].values == 0).all()
+
+
+def test_save_into_missing_directory_fails_cleanly(tmp_path) -> None:
+    with pytest.raises(FileNotFoundError, match="does not exist"):
+        _run(5).save(tmp_path / "missing" / "run.nc")
