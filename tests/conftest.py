@@ -32,10 +32,14 @@ def grasp_layout(
     return Layout(fingertips=tips, objects=(object_spec,), hands=(HandSpec(object=0),))
 
 
-def make_setup(layout: Layout, *, duration_s: float, rig: RigSpec | None = None, **kw) -> SimulationSetup:
+def make_setup(
+    layout: Layout, *, duration_s: float, rig: RigSpec | None = None, **kw
+) -> SimulationSetup:
     """A set-up on the default rig (or ``rig``), timing overrides passed as keywords."""
     timing_fields = {f.name for f in dataclasses.fields(TimingSpec)}
-    timing = TimingSpec(duration_s=duration_s, **{k: v for k, v in kw.items() if k in timing_fields})
+    timing = TimingSpec(
+        duration_s=duration_s, **{k: v for k, v in kw.items() if k in timing_fields}
+    )
     rest = {k: v for k, v in kw.items() if k not in timing_fields}
     return SimulationSetup(rig=rig or RigSpec(), layout=layout, timing=timing, **rest)
 

@@ -20,8 +20,7 @@ CONTROL_RATE_HZ = 1000.0  # sample well above the corner frequency (≈ 76 Hz)
 def trapped_run():
     """Six independent trapped beads, 12 µm apart, for 30 s sampled at 1 kHz."""
     tips = tuple(
-        FingertipSpec(position_um=(6.0 + 12.0 * (i % 3), 9.0 + 18.0 * (i // 3)))
-        for i in range(6)
+        FingertipSpec(position_um=(6.0 + 12.0 * (i % 3), 9.0 + 18.0 * (i // 3))) for i in range(6)
     )
     rig = RigSpec()
     setup = make_setup(
@@ -54,7 +53,7 @@ def test_power_spectrum_corner_frequency(trapped_run) -> None:
     f, psd = welch(displacement[500:], fs=CONTROL_RATE_HZ, nperseg=2048, axis=0)
     psd = psd.mean(axis=1)
     keep = f > 1.0
-    (variance, corner), _ = curve_fit(
+    (_variance, corner), _ = curve_fit(
         lambda f, v, fc: np.log(_aliased_lorentzian(f, v, fc)),
         f[keep],
         np.log(psd[keep]),

@@ -33,7 +33,9 @@ def _depths_over_run(result, layout: Layout, rig: RigSpec) -> np.ndarray:
 
 
 def _force_balance(result) -> np.ndarray:
-    return result["fingertip_contact_force"].sum(axis=1) + result["object_contact_force"].sum(axis=1)
+    return result["fingertip_contact_force"].sum(axis=1) + result["object_contact_force"].sum(
+        axis=1
+    )
 
 
 @pytest.mark.parametrize("shape", ["circle", "ellipse"])
@@ -79,7 +81,8 @@ def test_object_pushes_object_and_they_do_not_interpenetrate() -> None:
     rig = RigSpec()
     setup = make_setup(layout, duration_s=3.0, rig=rig, seed=4)
     result = simulate(
-        setup, OpenLoopController(trap_velocity_um_s=np.array([3.0, 0.0]), stage_input_pN=np.zeros(2))
+        setup,
+        OpenLoopController(trap_velocity_um_s=np.array([3.0, 0.0]), stage_input_pN=np.zeros(2)),
     )
     assert _depths_over_run(result, layout, rig).max() <= TOLERANCE_um
     assert result["x"][-1, 1, 0] - b.position_um[0] > 2.0  # b was pushed through a
@@ -92,7 +95,9 @@ def test_cage_carries_object_with_the_hand(circle_object: ObjectSpec) -> None:
     rig = RigSpec()
     velocity = np.array([2.0, -1.0])
     setup = make_setup(layout, duration_s=4.0, rig=rig, seed=5)
-    result = simulate(setup, OpenLoopController(trap_velocity_um_s=velocity, stage_input_pN=np.zeros(2)))
+    result = simulate(
+        setup, OpenLoopController(trap_velocity_um_s=velocity, stage_input_pN=np.zeros(2))
+    )
     travelled = result["x"][-1, 0] - np.array(circle_object.position_um)
     assert np.linalg.norm(travelled - velocity * 4.0) < 0.5
     centroid = result["y"].mean(axis=1)
@@ -116,7 +121,9 @@ class _RotatingCage:
         angle = self.rate * (measurement.time_s - self.t0)
         c, s = np.cos(angle), np.sin(angle)
         offset = self.start - self.centre
-        rotated = np.stack([c * offset[:, 0] - s * offset[:, 1], s * offset[:, 0] + c * offset[:, 1]], 1)
+        rotated = np.stack(
+            [c * offset[:, 0] - s * offset[:, 1], s * offset[:, 0] + c * offset[:, 1]], 1
+        )
         return Command(trap_position_fov_um=self.centre + rotated, stage_input_pN=np.zeros(2))
 
 

@@ -22,7 +22,9 @@ class _OffsetTraps:
         centre = start.mean(axis=0)
         c, s = np.cos(self.angle), np.sin(self.angle)
         offset = start - centre
-        turned = np.stack([c * offset[:, 0] - s * offset[:, 1], s * offset[:, 0] + c * offset[:, 1]], 1)
+        turned = np.stack(
+            [c * offset[:, 0] - s * offset[:, 1], s * offset[:, 0] + c * offset[:, 1]], 1
+        )
         self.q = centre + self.shift + turned
 
     def step(self, measurement: Measurement) -> Command:

@@ -55,7 +55,7 @@ class TimingSpec:
     @property
     def n_frames(self) -> int:
         """Number of control frames in the run."""
-        return int(math.floor(self.duration_s * self.control_rate_Hz + 1e-9))
+        return math.floor(self.duration_s * self.control_rate_Hz + 1e-9)
 
     def substeps_for(
         self,

@@ -2,8 +2,9 @@
 
 Per substep Δt (Euler–Maruyama):
 
-1. every bead moves by ``Δt F_trap/γ_b`` with the trap force of :class:`~microhands.parameters.TrapSpec`
-   (its trap sits at ``q + z``, the stage position of that substep);
+1. every bead moves by ``Δt F_trap/γ_b`` with the force of its trap
+   (:class:`~microhands.parameters.TrapSpec`), which sits at ``q + z``, ``z`` the stage position
+   of that substep;
 2. with Brownian motion on, every body gets the thermal kick ``√(2 kT Δt/γ) ξ`` per axis of
    its body frame (beads isotropic; objects with their anisotropic and rotational drag);
 3. overlaps are removed by equal and opposite contact impulses
@@ -129,7 +130,10 @@ class ContactPlant:
         self._labels = body_labels(n_tips, n_obj)
 
         power = np.array(
-            [rig.trap.power_W if t.trap_power_W is None else t.trap_power_W for t in layout.fingertips]
+            [
+                rig.trap.power_W if t.trap_power_W is None else t.trap_power_W
+                for t in layout.fingertips
+            ]
         )
         self.stiffness_pN_per_um = power * rig.trap.stiffness_per_power_pN_per_um_per_W
         bead_drag = rig.bead.drag_pN_s_per_um(medium)
@@ -252,7 +256,9 @@ class ContactPlant:
             Event(time_s=time_s, kind="bead_escape", body=self._labels[i], value=max_distance[i])
             for i in np.flatnonzero(escaped)
         ] + [
-            Event(time_s=time_s, kind="bead_recaptured", body=self._labels[i], value=end_distance[i])
+            Event(
+                time_s=time_s, kind="bead_recaptured", body=self._labels[i], value=end_distance[i]
+            )
             for i in np.flatnonzero(recaptured)
         ]
 

@@ -134,9 +134,16 @@ def pair_depths(
         i = pairs[p, 0]
         j = pairs[p, 1]
         out[p] = pair_geometry(
-            position_um[i, 0], position_um[i, 1], semi_axes_um[i, 0], semi_axes_um[i, 1],
-            angle_rad[i], position_um[j, 0], position_um[j, 1], semi_axes_um[j, 0],
-            semi_axes_um[j, 1], angle_rad[j],
+            position_um[i, 0],
+            position_um[i, 1],
+            semi_axes_um[i, 0],
+            semi_axes_um[i, 1],
+            angle_rad[i],
+            position_um[j, 0],
+            position_um[j, 1],
+            semi_axes_um[j, 0],
+            semi_axes_um[j, 1],
+            angle_rad[j],
         )[0]
     return out
 
@@ -191,9 +198,16 @@ def resolve_contacts(
             i = pairs[p, 0]
             j = pairs[p, 1]
             depth, nx, ny, step, px, py, _f = pair_geometry(
-                position_um[i, 0], position_um[i, 1], semi_axes_um[i, 0], semi_axes_um[i, 1],
-                angle_rad[i], position_um[j, 0], position_um[j, 1], semi_axes_um[j, 0],
-                semi_axes_um[j, 1], angle_rad[j],
+                position_um[i, 0],
+                position_um[i, 1],
+                semi_axes_um[i, 0],
+                semi_axes_um[i, 1],
+                angle_rad[i],
+                position_um[j, 0],
+                position_um[j, 1],
+                semi_axes_um[j, 0],
+                semi_axes_um[j, 1],
+                angle_rad[j],
             )
             if depth > worst:
                 worst = depth

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import math
 
-from microhands.units import KG_PER_M3_TO_KG_PER_UM3, KG_TO_pN_s2_per_um, ZERO_CELSIUS_K
+from microhands.units import KG_PER_M3_TO_KG_PER_UM3, ZERO_CELSIUS_K, KG_TO_pN_s2_per_um
 
 
 def water_viscosity_pN_s_per_um2(temperature_K: float) -> float:
@@ -107,7 +107,9 @@ def prolate_spheroid_drag(
     log_term = math.log((1.0 + e) / (1.0 - e))
     denominator = (1.0 + e * e) * log_term - 2.0 * e
     drag_parallel = 16.0 * math.pi * eta * a * e**3 / denominator
-    drag_perpendicular = 32.0 * math.pi * eta * a * e**3 / (2.0 * e + (3.0 * e * e - 1.0) * log_term)
+    drag_perpendicular = (
+        32.0 * math.pi * eta * a * e**3 / (2.0 * e + (3.0 * e * e - 1.0) * log_term)
+    )
     drag_rotational = 32.0 / 3.0 * math.pi * eta * a**3 * e**3 * (2.0 - e * e) / denominator
     return drag_parallel, drag_perpendicular, drag_rotational
 

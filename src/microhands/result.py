@@ -147,6 +147,9 @@ class SimulationResult:
             dir=target.parent, prefix=f".{target.name}.", suffix=".tmp"
         )
         os.close(handle)
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(temporary, 0o666 & ~umask)  # mkstemp makes it private; give it normal rights
         try:
             self.to_dataset().to_netcdf(temporary, engine="h5netcdf", invalid_netcdf=False)
             os.replace(temporary, target)

@@ -60,14 +60,19 @@ class RigidGraspPlant:
         tip_hand = layout.fingertip_hand
         self.n_fingertips, self.n_objects = len(layout.fingertips), len(layout.objects)
         power = np.array(
-            [rig.trap.power_W if t.trap_power_W is None else t.trap_power_W for t in layout.fingertips]
+            [
+                rig.trap.power_W if t.trap_power_W is None else t.trap_power_W
+                for t in layout.fingertips
+            ]
         )
         self.stiffness_pN_per_um = power * rig.trap.stiffness_per_power_pN_per_um_per_W
         self.bead_drag_pN_s_per_um = rig.bead.drag_pN_s_per_um(medium)
 
         # fingertip -> object it is rigidly attached to (-1: free bead)
         self._tip_object = np.where(
-            tip_hand == NO_HAND, -1, hand_object[np.maximum(tip_hand, 0)] if len(hand_object) else -1
+            tip_hand == NO_HAND,
+            -1,
+            hand_object[np.maximum(tip_hand, 0)] if len(hand_object) else -1,
         ).astype(np.int64)
         self._grasped = self._tip_object >= 0
         self.object_position_um = layout.object_position_um.copy()
@@ -166,8 +171,12 @@ class RigidGraspPlant:
         dt = self._dt
         for trap in actuation.trap_stage_um:
             k1 = self._rates(x, th, y, trap)
-            k2 = self._rates(x + 0.5 * dt * k1[0], th + 0.5 * dt * k1[1], y + 0.5 * dt * k1[2], trap)
-            k3 = self._rates(x + 0.5 * dt * k2[0], th + 0.5 * dt * k2[1], y + 0.5 * dt * k2[2], trap)
+            k2 = self._rates(
+                x + 0.5 * dt * k1[0], th + 0.5 * dt * k1[1], y + 0.5 * dt * k1[2], trap
+            )
+            k3 = self._rates(
+                x + 0.5 * dt * k2[0], th + 0.5 * dt * k2[1], y + 0.5 * dt * k2[2], trap
+            )
             k4 = self._rates(x + dt * k3[0], th + dt * k3[1], y + dt * k3[2], trap)
             x = x + dt / 6.0 * (k1[0] + 2 * k2[0] + 2 * k3[0] + k4[0])
             th = th + dt / 6.0 * (k1[1] + 2 * k2[1] + 2 * k3[1] + k4[1])

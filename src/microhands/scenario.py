@@ -28,7 +28,6 @@ within one mapping is an error.
 """
 
 # Field names carry their units (power_W, control_rate_Hz), see microhands.units.
-# ruff: noqa: N815
 
 from __future__ import annotations
 
