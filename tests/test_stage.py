@@ -8,6 +8,7 @@ import pytest
 from microhands.controllers import OpenLoopController
 from microhands.layout import FingertipSpec, Layout
 from microhands.parameters import RigSpec, StageSpec
+from microhands.reference import stage_step_check
 from microhands.simulator import simulate
 from tests.conftest import make_setup
 
@@ -28,17 +29,15 @@ def _run_step(stage: StageSpec, u: tuple[float, float], duration_s: float = 1.5)
 
 
 def test_step_response_matches_analytic_solution() -> None:
+    check = stage_step_check(RigSpec(stage=STAGE, brownian=False), input_pN=(2.0, -1.0))
+    assert check.measured < 1e-3, check
+
+
+def test_recorded_stage_motion_satisfies_model_1() -> None:
+    """Independent of the analytic formula: finite differences of z obey M z'' + B z' = u."""
     u = np.array([2.0, -1.0])
     result = _run_step(STAGE, tuple(u))
-    t = result.time[:, None]
     m, b = np.array(STAGE.mass_pN_s2_per_um), np.array(STAGE.damping_pN_s_per_um)
-    z0, v0 = np.array(STAGE.initial_position_um), np.array(STAGE.initial_velocity_um_s)
-    tau = m / b
-    analytic = z0 + u / b * t + (v0 - u / b) * tau * (1 - np.exp(-t / tau))
-    displacement = result["z"] - z0
-    error = np.abs(displacement - (analytic - z0)).max() / np.abs(analytic - z0).max()
-    assert error < 1e-3
-    # the recorded motion satisfies M z'' + B z' = u (finite differences, interior frames)
     dt = result.time[1] - result.time[0]
     z = result["z"]
     velocity = (z[2:] - z[:-2]) / (2 * dt)

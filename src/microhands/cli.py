@@ -109,5 +109,59 @@ def run(
     typer.echo(f"wrote {target} ({len(result.time)} frames, {len(result.events)} events)")
 
 
+@app.command()
+def plot(
+    result_file: Annotated[Path, typer.Argument(help="Result file (NetCDF) from `run`.")],
+    out: Annotated[Path, typer.Option("--out", "-o", help="Folder for the figures.")],
+    times: Annotated[
+        str | None,
+        typer.Option(help="Snapshot times in s, comma-separated (default: 4 evenly spaced)."),
+    ] = None,
+) -> None:
+    """Draw FOV snapshot panels and an overview figure of a result file."""
+    from microhands import plotting
+    from microhands.result import load_result
+
+    if not result_file.is_file():
+        _fail(f"{result_file}: no such result file")
+    if not out.is_dir():
+        _fail(f"--out {out}: folder does not exist")
+    try:
+        result = load_result(result_file)
+    except (OSError, KeyError, ValueError) as error:
+        _fail(f"{result_file}: not a microhands result file ({error})")
+    if times is None:
+        instants = list(np.linspace(result.time[0], result.time[-1], 4))
+    else:
+        try:
+            instants = [float(t) for t in times.split(",")]
+        except ValueError:
+            _fail(f"--times {times}: expected numbers separated by commas")
+        if not all(np.isfinite(instants)):
+            _fail(f"--times {times}: times must be finite")
+    stem = result_file.stem
+    snapshots = plotting.snapshot_panels(result, instants, out / f"{stem}_snapshots.png")
+    overview = plotting.overview_figure(result, out / f"{stem}_overview.png")
+    typer.echo(f"wrote {snapshots} and {overview}")
+
+
+@app.command("check-physics")
+def check_physics() -> None:
+    """Measure the simulator against known physics on the default rig and print the table.
+
+    Equipartition and power-spectrum corner frequency of trapped beads, free diffusion, and the
+    stage's step response (about 15 s).
+    """
+    from rich.console import Console
+
+    from microhands.reference import all_checks, format_check
+
+    console = Console(stderr=True)
+    with console.status("simulating reference problems…"):
+        checks = all_checks()
+    for check in checks:
+        typer.echo(format_check(check))
+
+
 if __name__ == "__main__":  # pragma: no cover - `python -m microhands.cli`
     app()

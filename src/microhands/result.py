@@ -53,6 +53,8 @@ class SimulationResult:
         Controller signals, name → (T, ...).
     fingertip_hand, hand_object
         Which hand each fingertip belongs to (−1: none) and which object each hand grasps.
+    fingertip_radius_um, object_semi_axes_um
+        Body sizes, (F,) and (O, 2) (body-frame semi-axes; equal for circles).
     events
         Discrete events in time order.
     attrs
@@ -64,6 +66,8 @@ class SimulationResult:
     telemetry: dict[str, FloatArray] = field(default_factory=dict)
     fingertip_hand: NDArray[np.int64]
     hand_object: NDArray[np.int64]
+    fingertip_radius_um: FloatArray
+    object_semi_axes_um: FloatArray
     events: list[Event] = field(default_factory=list)
     attrs: dict[str, str | int | float] = field(default_factory=dict)
 
@@ -94,6 +98,14 @@ class SimulationResult:
         )
         data_vars["hand_object"] = xr.Variable(
             ("hand",), self.hand_object, {"long_name": "object grasped by each hand"}
+        )
+        data_vars["fingertip_radius"] = xr.Variable(
+            ("fingertip",), self.fingertip_radius_um, {"units": "um", "long_name": "bead radius"}
+        )
+        data_vars["object_semi_axes"] = xr.Variable(
+            ("object", "axis"),
+            self.object_semi_axes_um.reshape(-1, 2),
+            {"units": "um", "long_name": "object semi-axes along its body axes"},
         )
         data_vars["event_time"] = xr.Variable(
             ("event",), np.array([e.time_s for e in self.events], dtype=float), {"units": "s"}
@@ -130,6 +142,8 @@ class SimulationResult:
             telemetry=telemetry,
             fingertip_hand=ds["fingertip_hand"].values.astype(np.int64),
             hand_object=ds["hand_object"].values.astype(np.int64),
+            fingertip_radius_um=ds["fingertip_radius"].values,
+            object_semi_axes_um=ds["object_semi_axes"].values.reshape(-1, 2),
             events=events,
             attrs=dict(ds.attrs),
         )

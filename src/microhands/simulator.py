@@ -179,6 +179,9 @@ def simulate(
         "physics_dt_s": timing.control_period_s / plant.n_substeps,
         "record_every": timing.record_every,
         "units": "length um, time s, force pN, angle rad",
+        "escape_distance_um": setup.rig.trap.escape_distance_factor * setup.rig.bead.radius_um,
+        "fov_x_um": setup.rig.fov_um[0],
+        "fov_y_um": setup.rig.fov_um[1],
         "scenario": scenario_text or "",
     }
     return SimulationResult(
@@ -187,6 +190,10 @@ def simulate(
         telemetry=recorder.telemetry,
         fingertip_hand=layout.fingertip_hand,
         hand_object=layout.hand_object,
+        fingertip_radius_um=np.full(n_tips, setup.rig.bead.radius_um),
+        object_semi_axes_um=np.array([o.semi_axes_um for o in layout.objects], dtype=float).reshape(
+            -1, 2
+        ),
         events=events,
         attrs=attrs,
     )
