@@ -129,13 +129,7 @@ class ContactPlant:
         self.n_fingertips, self.n_objects = n_tips, n_obj
         self._labels = body_labels(n_tips, n_obj)
 
-        power = np.array(
-            [
-                rig.trap.power_W if t.trap_power_W is None else t.trap_power_W
-                for t in layout.fingertips
-            ]
-        )
-        self.stiffness_pN_per_um = power * rig.trap.stiffness_per_power_pN_per_um_per_W
+        self.stiffness_pN_per_um = layout.trap_stiffness_pN_per_um(rig.trap)
         bead_drag = rig.bead.drag_pN_s_per_um(medium)
         self.bead_drag_pN_s_per_um = bead_drag
         self._trap_width = np.full(n_tips, rig.bead.radius_um)

@@ -121,6 +121,22 @@ def pair_geometry(
     return depth, nx, ny, step, px, py, contact_F
 
 
+@numba.njit(cache=True, inline="always")
+def _bodies_geometry(
+    position_um: NDArray[np.float64],
+    angle_rad: NDArray[np.float64],
+    semi_axes_um: NDArray[np.float64],
+    i: int,
+    j: int,
+) -> tuple[float, float, float, float, float, float, float]:
+    """:func:`pair_geometry` of bodies i and j of the state arrays."""
+    return pair_geometry(
+        position_um[i, 0], position_um[i, 1], semi_axes_um[i, 0], semi_axes_um[i, 1],
+        angle_rad[i], position_um[j, 0], position_um[j, 1], semi_axes_um[j, 0],
+        semi_axes_um[j, 1], angle_rad[j],
+    )  # fmt: skip
+
+
 @numba.njit(cache=True)
 def pair_depths(
     position_um: NDArray[np.float64],
@@ -133,18 +149,7 @@ def pair_depths(
     for p in range(pairs.shape[0]):
         i = pairs[p, 0]
         j = pairs[p, 1]
-        out[p] = pair_geometry(
-            position_um[i, 0],
-            position_um[i, 1],
-            semi_axes_um[i, 0],
-            semi_axes_um[i, 1],
-            angle_rad[i],
-            position_um[j, 0],
-            position_um[j, 1],
-            semi_axes_um[j, 0],
-            semi_axes_um[j, 1],
-            angle_rad[j],
-        )[0]
+        out[p] = _bodies_geometry(position_um, angle_rad, semi_axes_um, i, j)[0]
     return out
 
 
@@ -197,17 +202,8 @@ def resolve_contacts(
         for p in range(pairs.shape[0]):
             i = pairs[p, 0]
             j = pairs[p, 1]
-            depth, nx, ny, step, px, py, _f = pair_geometry(
-                position_um[i, 0],
-                position_um[i, 1],
-                semi_axes_um[i, 0],
-                semi_axes_um[i, 1],
-                angle_rad[i],
-                position_um[j, 0],
-                position_um[j, 1],
-                semi_axes_um[j, 0],
-                semi_axes_um[j, 1],
-                angle_rad[j],
+            depth, nx, ny, step, px, py, _f = _bodies_geometry(
+                position_um, angle_rad, semi_axes_um, i, j
             )
             if depth > worst:
                 worst = depth

@@ -7,7 +7,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from microhands.parameters import ObjectSpec
+from microhands.parameters import ObjectSpec, TrapSpec
 
 NO_HAND = -1
 """Hand index of a fingertip that belongs to no hand (a free or spare bead)."""
@@ -82,6 +82,13 @@ class Layout:
         return np.array(
             [NO_HAND if t.hand is None else t.hand for t in self.fingertips], dtype=np.int64
         )
+
+    def trap_stiffness_pN_per_um(self, trap: TrapSpec) -> NDArray[np.float64]:
+        """Stiffness of each fingertip's trap, its own power or the rig's; shape (F,)."""
+        power = [
+            trap.power_W if t.trap_power_W is None else t.trap_power_W for t in self.fingertips
+        ]
+        return np.array(power, dtype=float) * trap.stiffness_per_power_pN_per_um_per_W
 
     @property
     def hand_object(self) -> NDArray[np.int64]:

@@ -59,13 +59,7 @@ class RigidGraspPlant:
             raise ValueError("rigid-grasp plant: an object is grasped by more than one hand")
         tip_hand = layout.fingertip_hand
         self.n_fingertips, self.n_objects = len(layout.fingertips), len(layout.objects)
-        power = np.array(
-            [
-                rig.trap.power_W if t.trap_power_W is None else t.trap_power_W
-                for t in layout.fingertips
-            ]
-        )
-        self.stiffness_pN_per_um = power * rig.trap.stiffness_per_power_pN_per_um_per_W
+        self.stiffness_pN_per_um = layout.trap_stiffness_pN_per_um(rig.trap)
         self.bead_drag_pN_s_per_um = rig.bead.drag_pN_s_per_um(medium)
 
         # fingertip -> object it is rigidly attached to (-1: free bead)
