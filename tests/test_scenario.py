@@ -220,8 +220,9 @@ def test_load_error_names_file_field_and_value(tmp_path: Path) -> None:
             " (got 60000.0)",
         ),
         (
-            "controller: {kind: paper}",
-            "controller.kind: unknown kind, expected one of 'hold', 'open_loop' (got 'paper')",
+            "controller: {kind: pid}",
+            "controller.kind: unknown kind, expected one of 'hold', 'open_loop', 'paper'"
+            " (got 'pid')",
         ),
         (
             "controller: {kind: open_loop, trap_velocity_um_s: [[1, 0], [0, 1]]}",

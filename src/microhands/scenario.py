@@ -17,6 +17,22 @@ names. Example (see ``examples/`` for complete files)::
     timing: {duration_s: 3.0}
     seed: 1
 
+The controller is ``hold``, ``open_loop`` or ``paper``, the paper's cooperative controller
+(:class:`PaperControllerSection`; every constant of
+:class:`~microhands.paper_controller.PaperControllerConfig` is a field of the same name)::
+
+    controller:
+      kind: paper
+      k_q: 5.0e-4
+      region:                     # or `regions:`, a list with one region per hand
+        shape: {kind: circle, radius_um: 10.5}
+        reference: {position_um: [24.0, 18.0], frame: fov}
+        scaling: {kind: constant, sx: 1.0, sy: 1.0}
+        strengths: 2.0e-7
+        beta: 4
+      stage: {sigma_per_s: 1.0, K_s: [0.5, 0.5]}
+      stage_trajectory: {kind: hold, position_um: [0.0, 0.0]}
+
 Validation is strict: unknown keys, wrong types (a string for a number; integers are accepted
 for floats), NaN or infinity, non-positive sizes or stiffnesses, vectors that are not pairs,
 references to hands or objects that do not exist and initially overlapping bodies are rejected
@@ -34,8 +50,9 @@ from __future__ import annotations
 import dataclasses
 import re
 from pathlib import Path
-from typing import Annotated, Any, Literal, get_args
+from typing import Annotated, Any, Literal
 
+import numpy as np
 import yaml
 from pydantic import (
     AfterValidator,
@@ -53,6 +70,7 @@ from microhands.config import MeasurementSpec, PlantKind, SimulationSetup, Timin
 from microhands.errors import ScenarioError
 from microhands.interface import Controller
 from microhands.layout import FingertipSpec, HandSpec, Layout
+from microhands.paper_controller import PaperControllerConfig
 from microhands.parameters import (
     BeadSpec,
     Medium,
@@ -62,6 +80,26 @@ from microhands.parameters import (
     StageSpec,
     TrapProfile,
     TrapSpec,
+)
+from microhands.regions import (
+    Circle,
+    ConstantScaling,
+    DynamicRegion,
+    Ellipse,
+    Intersection,
+    PiecewisePolynomialScaling,
+    Rectangle,
+    ReferencePoint,
+    Region,
+    Ring,
+    Scaling,
+)
+from microhands.stage_control import (
+    CircleTrajectory,
+    HoldTrajectory,
+    LineTrajectory,
+    StageGains,
+    StageTrajectory,
 )
 
 __all__ = ["Scenario", "load_scenario", "parse_scenario"]
@@ -97,6 +135,22 @@ Vec2 = Annotated[list[float], AfterValidator(_pair)]
 PositiveVec2 = Annotated[list[Positive], AfterValidator(_pair)]
 Count = Annotated[int, Field(ge=1)]
 Index = Annotated[int, Field(ge=0)]
+
+
+def _quad(value: list[Any]) -> list[Any]:
+    if len(value) != 4:
+        raise ValueError("must have exactly 4 items")
+    return value
+
+
+PositiveVec4 = Annotated[list[Positive], AfterValidator(_quad)]
+
+
+def _pair_for_all(value: Any) -> Any:
+    """A single ``[a, b]`` where a list of pairs is expected becomes ``[[a, b]]``."""
+    if isinstance(value, list) and value and not any(isinstance(v, list) for v in value):
+        return [value]
+    return value
 
 
 def _default(cls: type, name: str) -> Any:
@@ -257,7 +311,7 @@ class FingertipSection(_Section):
 class _ControllerSection(_Section):
     """Base of the controller choices; a new ``kind`` subclasses it and joins the union below."""
 
-    def check(self, n_fingertips: int) -> None:
+    def check(self, n_fingertips: int, n_hands: int) -> None:
         """Raise :class:`_FieldError` if the controller does not fit the layout."""
 
     def build(self, setup: SimulationSetup) -> Controller:
@@ -293,7 +347,7 @@ class OpenLoopControllerSection(_ControllerSection):
             return [value]
         return value
 
-    def check(self, n_fingertips: int) -> None:
+    def check(self, n_fingertips: int, n_hands: int) -> None:
         if len(self.trap_velocity_um_s) not in (1, n_fingertips):
             raise _FieldError(
                 "trap_velocity_um_s",
@@ -313,13 +367,421 @@ class OpenLoopControllerSection(_ControllerSection):
         )
 
 
-ControllerSection = Annotated[
-    HoldControllerSection | OpenLoopControllerSection, Field(discriminator="kind")
+# --- the paper's controller ----------------------------------------------------------------
+#
+# Region shapes, scalings and stage trajectories are discriminated on ``kind`` like the
+# controllers; each section's ``build`` returns the object of microhands.regions or
+# microhands.stage_control it describes.
+
+
+def _rebuilt(make: Any, path: str) -> Any:
+    """``make()``, its ValueError (a check of microhands.regions) turned into a _FieldError."""
+    try:
+        return make()
+    except ValueError as error:
+        raise _FieldError(path, str(error)) from None
+
+
+class _ShapeSection(_Section):
+    """Base of the region shapes (9)–(12), (58), in the scaled coordinates ΔX (µm)."""
+
+    def build(self) -> Region:
+        """The region shape of :mod:`microhands.regions`."""
+        raise NotImplementedError
+
+
+class CircleShapeSection(_ShapeSection):
+    """Circle (58): ``‖ΔX‖² ≤ R²``."""
+
+    kind: Literal["circle"] = "circle"
+    radius_um: Positive
+
+    def build(self) -> Region:
+        return Circle(radius_um=self.radius_um)
+
+
+class EllipseShapeSection(_ShapeSection):
+    """Ellipse (10) with semi-axes ``[a1, a2]`` along x and y."""
+
+    kind: Literal["ellipse"] = "ellipse"
+    semi_axes_um: PositiveVec2
+
+    def build(self) -> Region:
+        a1, a2 = self.semi_axes_um
+        return Ellipse(a1_um=a1, a2_um=a2)
+
+
+class RectangleShapeSection(_ShapeSection):
+    """Rectangle (11) with half-widths ``[b1, b2]`` along x and y."""
+
+    kind: Literal["rectangle"] = "rectangle"
+    half_widths_um: PositiveVec2
+
+    def build(self) -> Region:
+        b1, b2 = self.half_widths_um
+        return Rectangle(b1_um=b1, b2_um=b2)
+
+
+class RingShapeSection(_ShapeSection):
+    """Ring (12) between ``inner_radius_um`` and ``outer_radius_um``."""
+
+    kind: Literal["ring"] = "ring"
+    outer_radius_um: Positive
+    inner_radius_um: Positive
+
+    @model_validator(mode="after")
+    def _radii(self) -> RingShapeSection:
+        if self.inner_radius_um >= self.outer_radius_um:
+            raise _FieldError(
+                "inner_radius_um",
+                f"must be < outer_radius_um ({self.outer_radius_um})",
+                self.inner_radius_um,
+            )
+        return self
+
+    def build(self) -> Region:
+        return Ring(outer_radius_um=self.outer_radius_um, inner_radius_um=self.inner_radius_um)
+
+
+class IntersectionShapeSection(_ShapeSection):
+    """Intersection of ``parts`` (at least one shape): all their constraints at once."""
+
+    kind: Literal["intersection"] = "intersection"
+    parts: Annotated[list[RegionShapeSection], Field(min_length=1)]
+
+    def build(self) -> Region:
+        return Intersection(parts=tuple(part.build() for part in self.parts))
+
+
+RegionShapeSection = Annotated[
+    CircleShapeSection
+    | EllipseShapeSection
+    | RectangleShapeSection
+    | RingShapeSection
+    | IntersectionShapeSection,
+    Field(discriminator="kind"),
 ]
-_CONTROLLER_KINDS = {
-    get_args(model.model_fields["kind"].annotation)[0]
-    for model in get_args(get_args(ControllerSection)[0])
-}
+IntersectionShapeSection.model_rebuild()
+
+
+class ReferenceSection(_Section):
+    """Reference point ``x_o(t)``, :class:`~microhands.regions.ReferencePoint`.
+
+    ``frame: stage`` fixes it on the sample (``x_o = position + v t``); ``frame: fov`` attaches it
+    to the field of view (``x_o = z + position + v t``, position relative to the FOV origin).
+    """
+
+    position_um: Vec2
+    frame: Literal["stage", "fov"] = _default(ReferencePoint, "frame")
+    velocity_um_s: Vec2 = _default(ReferencePoint, "velocity_um_s")
+
+    def build(self) -> ReferencePoint:
+        """The reference point."""
+        return ReferencePoint(**_tupled(self.model_dump()))
+
+
+class _ScalingSection(_Section):
+    """Base of the scalings ``S(t) = diag(sx, sy)`` (13)."""
+
+    def build(self) -> Scaling:
+        """The scaling of :mod:`microhands.regions`."""
+        raise NotImplementedError
+
+
+class ConstantScalingSection(_ScalingSection):
+    """Constant ``S = diag(sx, sy)`` (the identity by default)."""
+
+    kind: Literal["constant"] = "constant"
+    sx: Positive = _default(ConstantScaling, "sx")
+    sy: Positive = _default(ConstantScaling, "sy")
+
+    def build(self) -> Scaling:
+        return ConstantScaling(sx=self.sx, sy=self.sy)
+
+
+class Paper59ScalingSection(_ScalingSection):
+    """The shrinking factor (59)/R of the paper's experiment 2: 7/6 → 5/6 between 3 s and 8 s."""
+
+    kind: Literal["paper_59"] = "paper_59"
+
+    def build(self) -> Scaling:
+        # (59)/R does not depend on R; the argument only names the circle it pairs with.
+        return PiecewisePolynomialScaling.paper_59(radius_um=1.0)
+
+
+class PiecewiseScalingSection(_ScalingSection):
+    """Isotropic piecewise polynomial, :class:`~microhands.regions.PiecewisePolynomialScaling`.
+
+    ``coefficients`` holds ``len(breakpoints_s) + 1`` pieces, each in increasing powers of the
+    time since the piece's left breakpoint. S must stay > 0 at every control frame of the run
+    (checked when the controller is built).
+    """
+
+    kind: Literal["piecewise"] = "piecewise"
+    breakpoints_s: list[float] = []
+    coefficients: Annotated[list[Annotated[list[float], Field(min_length=1)]], Field(min_length=1)]
+
+    @model_validator(mode="after")
+    def _pieces(self) -> PiecewiseScalingSection:
+        breaks = self.breakpoints_s
+        for i in range(1, len(breaks)):
+            if breaks[i] <= breaks[i - 1]:
+                raise _FieldError(f"breakpoints_s.{i}", "must be strictly increasing", breaks[i])
+        if len(self.coefficients) != len(breaks) + 1:
+            raise _FieldError(
+                "coefficients",
+                f"needs len(breakpoints_s) + 1 = {len(breaks) + 1} pieces,"
+                f" got {len(self.coefficients)}",
+            )
+        return self
+
+    def build(self) -> Scaling:
+        return PiecewisePolynomialScaling(
+            breakpoints_s=tuple(self.breakpoints_s),
+            coefficients=_tupled(self.coefficients),
+        )
+
+
+ScalingSection = Annotated[
+    ConstantScalingSection | Paper59ScalingSection | PiecewiseScalingSection,
+    Field(discriminator="kind"),
+]
+
+
+class RegionSection(_Section):
+    """A dynamic region (9)–(15), :class:`~microhands.regions.DynamicRegion`.
+
+    ``strengths`` (λ_l, > 0) is one value for every constraint or one per constraint of the
+    shape; ``beta`` is the integer exponent β > 2 of (14).
+    """
+
+    shape: RegionShapeSection
+    reference: ReferenceSection
+    scaling: ScalingSection = Field(default_factory=ConstantScalingSection)
+    strengths: Annotated[list[Positive], Field(min_length=1)] = [
+        _default(DynamicRegion, "strengths")
+    ]
+    beta: Annotated[int, Field(gt=2)] = _default(DynamicRegion, "beta")
+
+    @field_validator("strengths", mode="before")
+    @classmethod
+    def _one_strength(cls, value: Any) -> Any:
+        return value if isinstance(value, list) else [value]
+
+    @model_validator(mode="after")
+    def _buildable(self) -> RegionSection:
+        m = _rebuilt(self.shape.build, "shape").n_constraints
+        if len(self.strengths) not in (1, m):
+            raise _FieldError(
+                "strengths",
+                f"needs one value for all or one per constraint of the shape ({m})",
+                self.strengths,
+            )
+        _rebuilt(self.scaling.build, "scaling")
+        _rebuilt(self.build, "")
+        return self
+
+    def build(self) -> DynamicRegion:
+        """The dynamic region."""
+        strengths = self.strengths
+        return DynamicRegion(
+            shape=self.shape.build(),
+            reference=self.reference.build(),
+            scaling=self.scaling.build(),
+            strengths=strengths[0] if len(strengths) == 1 else tuple(strengths),
+            beta=self.beta,
+        )
+
+
+class _TrajectorySection(_Section):
+    """Base of the desired stage trajectories z_d(t) (stage frame, µm)."""
+
+    def build(self, setup: SimulationSetup) -> StageTrajectory:
+        """The trajectory of :mod:`microhands.stage_control`."""
+        raise NotImplementedError
+
+
+class HoldTrajectorySection(_TrajectorySection):
+    """Stay at ``position_um`` (``null``: the rig's initial stage position)."""
+
+    kind: Literal["hold"] = "hold"
+    position_um: Vec2 | None = None
+
+    def build(self, setup: SimulationSetup) -> StageTrajectory:
+        position = self.position_um or setup.rig.stage.initial_position_um
+        return HoldTrajectory(position_um=(float(position[0]), float(position[1])))
+
+
+class CircleTrajectorySection(_TrajectorySection):
+    """``z_d = centre + radius (cos(ωt + φ), sin(ωt + φ))`` (the paper's experiment 1)."""
+
+    kind: Literal["circle"] = "circle"
+    centre_um: Vec2
+    radius_um: Positive
+    angular_rate_rad_s: float
+    phase_rad: float = _default(CircleTrajectory, "phase_rad")
+
+    def build(self, setup: SimulationSetup) -> StageTrajectory:
+        return CircleTrajectory(**_tupled(self.model_dump(exclude={"kind"})))
+
+
+class LineTrajectorySection(_TrajectorySection):
+    """``z_d = start + velocity (t − start_time)`` from ``start_time_s`` on, ``start`` before."""
+
+    kind: Literal["line"] = "line"
+    start_um: Vec2
+    velocity_um_s: Vec2
+    start_time_s: NonNegative = _default(LineTrajectory, "start_time_s")
+
+    def build(self, setup: SimulationSetup) -> StageTrajectory:
+        return LineTrajectory(**_tupled(self.model_dump(exclude={"kind"})))
+
+
+StageTrajectorySection = Annotated[
+    HoldTrajectorySection | CircleTrajectorySection | LineTrajectorySection,
+    Field(discriminator="kind"),
+]
+
+
+class StageGainsSection(_Section):
+    """Stage controller constants (39)–(43), :class:`~microhands.stage_control.StageGains`.
+
+    ``initial_estimate`` is θ̂z(0) = (m̂₁, m̂₂, b̂₁, b̂₂); ``K_s``, ``L_s`` are diagonals.
+    """
+
+    sigma_per_s: Positive = _default(StageGains, "sigma_per_s")
+    K_s: PositiveVec2 = _default(StageGains, "K_s")
+    L_s: PositiveVec4 = _default(StageGains, "L_s")
+    initial_estimate: PositiveVec4 = _default(StageGains, "initial_estimate")
+
+    def build(self) -> StageGains:
+        """The stage gains."""
+        return StageGains(**_tupled(self.model_dump()))
+
+
+_NOT_CONFIG = frozenset({"kind", "nominal_omega_per_s", "stage", "region", "regions",
+                         "stage_trajectory"})  # fmt: skip
+"""Fields of :class:`PaperControllerSection` that are not copied to the config as they are."""
+
+
+class PaperControllerSection(_ControllerSection):
+    """The paper's cooperative controller, :class:`~microhands.paper_controller.PaperController`.
+
+    Every constant of :class:`~microhands.paper_controller.PaperControllerConfig` is a field of
+    the same name and default (see that class for the meaning of each). Besides them:
+
+    ``nominal_omega_per_s``
+        Nominal Ω_k (1/s) of Λ_k = S⁻¹ Ω_k S⁻ᵀ and of the start of φ̂_k: one ``[Ωx, Ωy]`` for
+        every hand or one per hand; ``null`` (the default) takes the Ω_k that the scenario's own
+        physics gives each hand, :func:`microhands.lyapunov.true_omega_per_s`.
+    ``stage``
+        Stage controller gains, :class:`StageGainsSection`.
+    ``region`` / ``regions``
+        Exactly one of them: one dynamic region for every hand, or a list with one per hand.
+    ``stage_trajectory``
+        Desired stage trajectory; by default hold at the rig's initial stage position.
+    """
+
+    kind: Literal["paper"] = "paper"
+    k_q: Positive = _default(PaperControllerConfig, "k_q")
+    L_k: PositiveVec2 = _default(PaperControllerConfig, "L_k")
+    nominal_omega_per_s: list[PositiveVec2] | None = None
+    chi: Count = _default(PaperControllerConfig, "chi")
+    formation_strength: Positive = _default(PaperControllerConfig, "formation_strength")
+    alpha: NonNegative = _default(PaperControllerConfig, "alpha")
+    collision_distance_um: Positive = _default(PaperControllerConfig, "collision_distance_um")
+    collision_beta: Annotated[int, Field(ge=2)] = _default(PaperControllerConfig, "collision_beta")
+    collision_strength: Positive = _default(PaperControllerConfig, "collision_strength")
+    collision_weight: NonNegative = _default(PaperControllerConfig, "collision_weight")
+    release_speed_ratio: Count = _default(PaperControllerConfig, "release_speed_ratio")
+    rotation_gain_per_s: NonNegative = _default(PaperControllerConfig, "rotation_gain_per_s")
+    max_rotation_rate_rad_s: Positive = _default(PaperControllerConfig, "max_rotation_rate_rad_s")
+    max_hand_speed_um_s: Positive | None = _default(PaperControllerConfig, "max_hand_speed_um_s")
+    max_trap_offset_um: Positive | None = _default(PaperControllerConfig, "max_trap_offset_um")
+    max_trap_speed_um_s: Positive | None = _default(PaperControllerConfig, "max_trap_speed_um_s")
+    sampled_data: bool = _default(PaperControllerConfig, "sampled_data")
+    stage: StageGainsSection = Field(default_factory=StageGainsSection)
+    region: RegionSection | None = None
+    regions: Annotated[list[RegionSection], Field(min_length=1)] | None = None
+    stage_trajectory: StageTrajectorySection = Field(default_factory=HoldTrajectorySection)
+
+    @field_validator("nominal_omega_per_s", mode="before")
+    @classmethod
+    def _one_omega(cls, value: Any) -> Any:
+        return _pair_for_all(value)
+
+    @model_validator(mode="after")
+    def _one_region_choice(self) -> PaperControllerSection:
+        if self.region is None and self.regions is None:
+            raise _FieldError(
+                "region", "required: give region (for every hand) or regions (one per hand)"
+            )
+        if self.region is not None and self.regions is not None:
+            raise _FieldError("regions", "not allowed together with region")
+        return self
+
+    def check(self, n_fingertips: int, n_hands: int) -> None:
+        if self.regions is not None and len(self.regions) != n_hands:
+            raise _FieldError(
+                "regions",
+                f"needs one region per hand: {len(self.regions)} given for {n_hands} hand(s)",
+            )
+        omega = self.nominal_omega_per_s
+        if omega is not None and len(omega) not in (1, n_hands):
+            raise _FieldError(
+                "nominal_omega_per_s",
+                f"needs one [Ωx, Ωy] for all or one per hand ({n_hands})",
+                omega,
+            )
+
+    def build(self, setup: SimulationSetup) -> Controller:
+        from microhands.lyapunov import true_omega_per_s
+        from microhands.paper_controller import PaperController
+
+        try:
+            self.check(len(setup.layout.fingertips), len(setup.layout.hands))
+        except _FieldError as error:
+            raise ScenarioError(f"controller.{error.path}: {error.message}") from None
+        if self.nominal_omega_per_s is None:
+            omega = tuple(
+                (float(x), float(y)) for x, y in np.asarray(true_omega_per_s(setup), dtype=float)
+            )
+        else:
+            omega = _tupled(self.nominal_omega_per_s)
+        config = PaperControllerConfig(
+            **_tupled(self.model_dump(exclude=_NOT_CONFIG)),
+            nominal_omega_per_s=omega,
+            stage=self.stage.build(),
+        )
+        if self.region is not None:
+            sections, paths = [self.region], ["region"]
+        else:
+            sections = list(self.regions or [])
+            paths = [f"regions.{k}" for k in range(len(sections))]
+        regions = [section.build() for section in sections]
+        for path, region in zip(paths, regions, strict=True):
+            _check_scaling_during(region.scaling, setup.timing, f"controller.{path}.scaling")
+        return PaperController(config, regions, self.stage_trajectory.build(setup))
+
+
+def _check_scaling_during(scaling: Scaling, timing: TimingSpec, path: str) -> None:
+    """Raise :class:`ScenarioError` unless S(t) is finite and > 0 at every control frame."""
+    if isinstance(scaling, ConstantScaling):
+        return  # validated > 0 once
+    period = timing.control_period_s
+    for n in range(timing.n_frames + 1):
+        t = n * period
+        s = np.asarray(scaling.value(t), dtype=float)
+        if not (np.all(np.isfinite(s)) and np.all(s > 0)):
+            raise ScenarioError(
+                f"{path}: S(t) must stay > 0 during the run (got {_show(s.tolist())} at t={t:g} s)"
+            )
+
+
+ControllerSection = Annotated[
+    HoldControllerSection | OpenLoopControllerSection | PaperControllerSection,
+    Field(discriminator="kind"),
+]
 
 
 class TimingSection(_Section):
@@ -387,7 +849,7 @@ class Scenario(_Section):
             if not any(tip.hand == k for tip in self.fingertips):
                 raise _FieldError(f"hands.{k}", "no fingertip belongs to this hand")
         try:
-            self.controller.check(len(self.fingertips))
+            self.controller.check(len(self.fingertips), len(self.hands))
         except _FieldError as error:
             raise _FieldError(f"controller.{error.path}", error.message, error.value) from None
         return self
@@ -521,15 +983,35 @@ def _plain(value: Any) -> Any:
     return int(value) if isinstance(value, float) and value.is_integer() else value
 
 
-def _describe(error: ErrorDetails) -> str:
-    """``<dotted.path>: <message> (got <value>)`` for one pydantic error."""
-    loc = [str(part) for part in error["loc"]]
-    if loc[:1] == ["controller"] and loc[1:2] and loc[1] in _CONTROLLER_KINDS:
-        del loc[1]  # the union's tag, not a key of the file
+def _file_path(loc: tuple[int | str, ...], data: Any) -> list[str]:
+    """Pydantic's error location as keys of the file: the tags of ``kind`` unions left out.
+
+    A discriminated union (controller, region shape, scaling, stage trajectory) puts its tag
+    into the location (``controller.paper.k_q``); the tag is recognised as the ``kind`` of the
+    mapping at that point of the file's data.
+    """
+    path: list[str] = []
+    node = data
+    for part in loc:
+        if isinstance(node, dict) and node.get("kind") == part:
+            continue  # the union's tag, not a key of the file
+        if isinstance(node, dict) and part in node:
+            node = node[part]
+        elif isinstance(node, list) and isinstance(part, int) and 0 <= part < len(node):
+            node = node[part]
+        else:
+            node = None
+        path.append(str(part))
+    return path
+
+
+def _describe(error: ErrorDetails, data: Any) -> str:
+    """``<dotted.path>: <message> (got <value>)`` for one pydantic error on ``data``."""
+    loc = _file_path(error["loc"], data)
     kind, ctx, value = error["type"], error.get("ctx", {}), error["input"]
     cause = ctx.get("error")
     if isinstance(cause, _FieldError):
-        loc += cause.path.split(".")
+        loc += cause.path.split(".") if cause.path else []
         message, value = cause.message, cause.value
     elif kind == "value_error":
         message = str(cause)
@@ -584,7 +1066,7 @@ def parse_scenario(text: str, *, source: str = "<string>") -> Scenario:
     except ValidationError as error:
         errors = error.errors()
         more = f" [and {len(errors) - 1} more error(s)]" if len(errors) > 1 else ""
-        line = " ".join(_describe(errors[0]).split())
+        line = " ".join(_describe(errors[0], data).split())
         raise ScenarioError(f"{source}: {line}{more}") from None
 
 
