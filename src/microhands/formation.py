@@ -81,7 +81,7 @@ def pair_scatter(
     values = np.concatenate((np.asarray(value_i, float), np.asarray(value_j, float)))
     if values.ndim == 1:
         return np.bincount(index, weights=values, minlength=n_fingertips)
-    columns = values.reshape(values.shape[0], -1)
+    columns = values.reshape(values.shape[0], int(np.prod(values.shape[1:])))
     out = np.stack(
         [np.bincount(index, weights=col, minlength=n_fingertips) for col in columns.T], axis=1
     )

@@ -19,6 +19,9 @@ variance off by about Δt/2τ ≈ 6 %; use the contact plant for thermal physics
 
 from __future__ import annotations
 
+import math
+
+import numba
 import numpy as np
 from numpy.typing import NDArray
 
@@ -77,6 +80,8 @@ class RigidGraspPlant:
         self._offset_body = np.einsum(
             "nji,nj->ni", _rotation(self.object_angle_rad[owner]), offset_stage
         )
+        self._offset_full = np.zeros((self.n_fingertips, 2))
+        self._offset_full[self._grasped] = self._offset_body
         object_drag = np.array([o.drag(medium) for o in layout.objects]).reshape(-1, 3)
         n_tips_on = np.bincount(owner, minlength=self.n_objects).astype(float)
         gamma_f = self.bead_drag_pN_s_per_um
@@ -88,7 +93,8 @@ class RigidGraspPlant:
         stiff_per_object = np.bincount(
             owner, weights=self.stiffness_pN_per_um[self._grasped], minlength=self.n_objects
         )
-        relax = [gamma_f / self.stiffness_pN_per_um.max()] if self.stiffness_pN_per_um.any() else []
+        free_stiffness = self.stiffness_pN_per_um[~self._grasped]
+        relax = [gamma_f / free_stiffness.max()] if free_stiffness.any() else []
         held = stiff_per_object > 0
         relax += list(self.body_drag.min(axis=1)[held] / stiff_per_object[held])
         self.n_substeps = setup.timing.substeps_for(
@@ -130,54 +136,27 @@ class RigidGraspPlant:
         return self._actuators.trap_fov_um.copy()
 
     # -- dynamics ----------------------------------------------------------------------------
-    def _rates(
-        self, position: FloatArray, angle: FloatArray, free: FloatArray, trap: FloatArray
-    ) -> tuple[FloatArray, FloatArray, FloatArray]:
-        grasped = self._grasped
-        owner = self._tip_object[grasped]
-        lever = np.einsum("nij,nj->ni", _rotation(angle[owner]), self._offset_body)
-        force = self.stiffness_pN_per_um[grasped, None] * (trap[grasped] - position[owner] - lever)
-        total = np.stack(
-            [np.bincount(owner, weights=force[:, a], minlength=self.n_objects) for a in range(2)], 1
-        )
-        torque = np.bincount(
-            owner,
-            weights=lever[:, 0] * force[:, 1] - lever[:, 1] * force[:, 0],
-            minlength=self.n_objects,
-        )
-        rot = _rotation(angle)
-        body_force = np.einsum("nji,nj->ni", rot, total)
-        velocity = np.einsum("nij,nj->ni", rot, body_force / self.body_drag)
-        spin = torque / self.body_rotational_drag
-        free_velocity = (
-            self.stiffness_pN_per_um[~grasped, None]
-            * (trap[~grasped] - free[~grasped])
-            / self.bead_drag_pN_s_per_um
-        )
-        free_rate = np.zeros_like(free)
-        free_rate[~grasped] = free_velocity
-        return velocity, spin, free_rate
-
     def advance(self, command: Command, time_s: float) -> FrameReport:
-        """Hold ``command`` for one frame (RK4 substeps)."""
+        """Hold ``command`` for one frame (RK4 substeps, compiled)."""
         actuation = self._actuators.actuate(command, time_s)
-        x, th, y = self.object_position_um, self.object_angle_rad, self._free_tip_position
-        dt = self._dt
-        for trap in actuation.trap_stage_um:
-            k1 = self._rates(x, th, y, trap)
-            k2 = self._rates(
-                x + 0.5 * dt * k1[0], th + 0.5 * dt * k1[1], y + 0.5 * dt * k1[2], trap
+        n_sub = self.n_substeps
+        if self._brownian:
+            scale = np.sqrt(2.0 * self._kT * self._dt)
+            object_kicks = self._rng.standard_normal((n_sub, self.n_objects, 3)) * scale
+            object_kicks[..., :2] /= np.sqrt(self.body_drag)
+            object_kicks[..., 2] /= np.sqrt(self.body_rotational_drag)
+            tip_kicks = self._rng.standard_normal((n_sub, self.n_fingertips, 2)) * (
+                scale / np.sqrt(self.bead_drag_pN_s_per_um)
             )
-            k3 = self._rates(
-                x + 0.5 * dt * k2[0], th + 0.5 * dt * k2[1], y + 0.5 * dt * k2[2], trap
-            )
-            k4 = self._rates(x + dt * k3[0], th + dt * k3[1], y + dt * k3[2], trap)
-            x = x + dt / 6.0 * (k1[0] + 2 * k2[0] + 2 * k3[0] + k4[0])
-            th = th + dt / 6.0 * (k1[1] + 2 * k2[1] + 2 * k3[1] + k4[1])
-            y = y + dt / 6.0 * (k1[2] + 2 * k2[2] + 2 * k3[2] + k4[2])
-            if self._brownian:
-                x, th, y = self._thermal_kick(x, th, y)
-        self.object_position_um, self.object_angle_rad, self._free_tip_position = x, th, y
+        else:
+            object_kicks = np.zeros((0, self.n_objects, 3))
+            tip_kicks = np.zeros((0, self.n_fingertips, 2))
+        _rigid_frame(
+            self._dt, self.object_position_um, self.object_angle_rad, self._free_tip_position,
+            self._tip_object, self._offset_full, self.stiffness_pN_per_um, self.body_drag,
+            self.body_rotational_drag, self.bead_drag_pN_s_per_um, actuation.trap_stage_um,
+            object_kicks, tip_kicks,
+        )  # fmt: skip
         return FrameReport(
             fingertip_contact_force_pN=np.zeros((self.n_fingertips, 2)),
             object_contact_force_pN=np.zeros((self.n_objects, 2)),
@@ -186,15 +165,96 @@ class RigidGraspPlant:
             events=actuation.events,
         )
 
-    def _thermal_kick(
-        self, x: FloatArray, th: FloatArray, y: FloatArray
-    ) -> tuple[FloatArray, FloatArray, FloatArray]:
-        scale = np.sqrt(2.0 * self._kT * self._dt)
-        body = self._rng.standard_normal(x.shape) * scale / np.sqrt(self.body_drag)
-        x = x + np.einsum("nij,nj->ni", _rotation(th), body)
-        th = th + self._rng.standard_normal(th.shape) * scale / np.sqrt(self.body_rotational_drag)
-        free = ~self._grasped
-        kick = self._rng.standard_normal((int(free.sum()), 2))
-        y = y.copy()
-        y[free] += kick * scale / np.sqrt(self.bead_drag_pN_s_per_um)
-        return x, th, y
+
+@numba.njit(cache=True)
+def _rigid_rates(
+    x: FloatArray,
+    th: FloatArray,
+    free: FloatArray,
+    tip_object: NDArray[np.int64],
+    offset: FloatArray,
+    stiffness: FloatArray,
+    body_drag: FloatArray,
+    body_rot: FloatArray,
+    bead_drag: float,
+    trap: FloatArray,
+    vx: FloatArray,
+    vth: FloatArray,
+    vfree: FloatArray,
+) -> None:
+    """Velocities of (8) with rotation for the state (x, θ, free beads), written in place."""
+    n_obj = x.shape[0]
+    force = np.zeros((n_obj, 2))
+    torque = np.zeros(n_obj)
+    for i in range(tip_object.shape[0]):
+        o = tip_object[i]
+        if o < 0:
+            vfree[i, 0] = stiffness[i] * (trap[i, 0] - free[i, 0]) / bead_drag
+            vfree[i, 1] = stiffness[i] * (trap[i, 1] - free[i, 1]) / bead_drag
+            continue
+        vfree[i, 0] = 0.0
+        vfree[i, 1] = 0.0
+        c = math.cos(th[o])
+        s = math.sin(th[o])
+        lx = c * offset[i, 0] - s * offset[i, 1]
+        ly = s * offset[i, 0] + c * offset[i, 1]
+        fx = stiffness[i] * (trap[i, 0] - x[o, 0] - lx)
+        fy = stiffness[i] * (trap[i, 1] - x[o, 1] - ly)
+        force[o, 0] += fx
+        force[o, 1] += fy
+        torque[o] += lx * fy - ly * fx
+    for o in range(n_obj):
+        c = math.cos(th[o])
+        s = math.sin(th[o])
+        bx = (c * force[o, 0] + s * force[o, 1]) / body_drag[o, 0]
+        by = (-s * force[o, 0] + c * force[o, 1]) / body_drag[o, 1]
+        vx[o, 0] = c * bx - s * by
+        vx[o, 1] = s * bx + c * by
+        vth[o] = torque[o] / body_rot[o]
+
+
+@numba.njit(cache=True)
+def _rigid_frame(
+    dt: float,
+    x: FloatArray,
+    th: FloatArray,
+    free: FloatArray,
+    tip_object: NDArray[np.int64],
+    offset: FloatArray,
+    stiffness: FloatArray,
+    body_drag: FloatArray,
+    body_rot: FloatArray,
+    bead_drag: float,
+    trap_stage: FloatArray,
+    object_kicks: FloatArray,
+    tip_kicks: FloatArray,
+) -> None:
+    """One frame of RK4 substeps (plus thermal kicks when given), state updated in place."""
+    n_obj = x.shape[0]
+    k_x = np.zeros((4, n_obj, 2))
+    k_th = np.zeros((4, n_obj))
+    k_f = np.zeros((4, free.shape[0], 2))
+    for s in range(trap_stage.shape[0]):
+        trap = trap_stage[s]
+        for stage in range(4):
+            h = 0.0 if stage == 0 else (dt if stage == 3 else 0.5 * dt)
+            prev = max(stage - 1, 0)
+            _rigid_rates(
+                x + h * k_x[prev], th + h * k_th[prev], free + h * k_f[prev], tip_object,
+                offset, stiffness, body_drag, body_rot, bead_drag, trap, k_x[stage],
+                k_th[stage], k_f[stage],
+            )  # fmt: skip
+        x += dt / 6.0 * (k_x[0] + 2.0 * k_x[1] + 2.0 * k_x[2] + k_x[3])
+        th += dt / 6.0 * (k_th[0] + 2.0 * k_th[1] + 2.0 * k_th[2] + k_th[3])
+        free += dt / 6.0 * (k_f[0] + 2.0 * k_f[1] + 2.0 * k_f[2] + k_f[3])
+        if object_kicks.shape[0] > 0:
+            for o in range(n_obj):
+                c = math.cos(th[o])
+                sn = math.sin(th[o])
+                x[o, 0] += c * object_kicks[s, o, 0] - sn * object_kicks[s, o, 1]
+                x[o, 1] += sn * object_kicks[s, o, 0] + c * object_kicks[s, o, 1]
+                th[o] += object_kicks[s, o, 2]
+            for i in range(free.shape[0]):
+                if tip_object[i] < 0:
+                    free[i, 0] += tip_kicks[s, i, 0]
+                    free[i, 1] += tip_kicks[s, i, 1]

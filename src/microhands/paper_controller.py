@@ -1,0 +1,385 @@
+"""The paper's cooperative controller: micro-hands with laser-driven fingertips and the stage.
+
+Every term of Section 3 (SPEC §4–8) is computed from measurements only, so the same object can
+drive a real rig. Per control step, for fingertip i of hand k (F fingertips, H hands):
+
+* region error Δξ_k and reference velocity ẋ_rk of the hand's dynamic region (9)–(15), (34);
+* formation interaction η_ki (16)–(18), with released fingertips' distances growing (19)–(25);
+* collision force ρ_ki between hands (26)–(30), each pair's rotation θ chosen so that (55) holds;
+* trap command (36)::
+
+      q_ki = y_ki − z + (1/n_k) ẋ_rk − k_q S⁻ᵀ (Δξ_k + α η_ki + γ ρ_ki) + (1/n_k) Γ(ẋ_rk) φ̂_k
+
+  plus an optional rotation term (a tangential offset about the hand's centre), then
+  saturation (see below); adaptive law (37) ``dφ̂_k/dt = −L_k Γ(ẋ_rk) S⁻ᵀ Δξ_k``;
+* stage input (39)–(43) from :class:`~microhands.stage_control.StageController`.
+
+Dimensions. (36) adds a velocity ẋ_r to positions: the paper's unit coefficient carries units
+of seconds, and ``1 + φ̂_k`` estimates Ω_k⁻¹ (its ideal value is Ω_k⁻¹ϑ_k + 1 = Ω_k⁻¹, (48)).
+φ̂_k therefore starts from the nominal ``Ω̂_k⁻¹ − 1`` (the theorem allows any start; a nominal
+start avoids a transient of 1/Ω ≈ 300 times the wanted speed).
+
+Sampled data. (36) is a continuous-time law: it assumes q is updated continuously, so that the
+hand moves at ``ẋ_k = Ω_k Σ_i (q_ki + z − y_ki)`` (8). A camera-rate controller holds each command
+for a frame Δt, during which the traps stay put in the FOV frame and so travel with the stage in
+the stage frame, and the hand relaxes towards its traps at the rate n_kΩ_k. With
+``sampled_data`` (default) the offsets o_ki of (36) are sent as
+``g_k o_ki − c_k ż`` with ``a_k = 1 − exp(−n_kΩ_kΔt)``, ``g_k = n_kΩ_kΔt / a_k`` and
+``c_k = (Δt − a_k/(n_kΩ_k)) / a_k`` (nominal Ω_k): for the rigid-grasp plant the hand then moves
+over each frame exactly as far as (36) would move it in continuous time, and as Δt → 0 the law
+becomes (36) itself (g → 1, c → 0). At 210 frames/s and n_kΩ_k = 340/s, g = 2.0 and c = 3 ms.
+
+Collision guard. The angle θ of (55) makes the avoidance forces do no work on V, so hands slide
+around each other; but it can leave a pair with almost no repulsive component (R(θ)ψ nearly
+perpendicular to ψ), and nothing in V keeps hands r apart. Pairs closer than
+``collision_guard_fraction · r`` are therefore pushed straight apart (θ = 0); (55), hence
+V̇ ≤ 0, does not hold for such a pair while it is guarded (``collision_guarded`` counts them).
+
+Saturation. The region term of each hand (feedforward and Δξ feedback, the same for all its
+fingertips) is scaled down, as a whole, so that it asks no axis of the hand for more than
+``max_hand_speed_um_s`` (the β-power region potential grows like distance^(2β−1), so far from the
+region it would ask for absurd speeds). For a region that does not move or scale (ẋ_r = 0) this
+multiplies the −n_k k_q Δξ_kᵀΛ_kΔξ_k term of V̇ by a factor in (0, 1], so V still cannot increase.
+Then the commanded bead–trap displacement ``q_ki − (y_ki − z)`` is scaled down to at most
+``max_trap_offset_um`` (default half a bead radius: the Gaussian trap force is then within 12 % of
+linear and far below its peak, so no bead escapes), and successive trap commands are kept within
+``max_trap_speed_um_s`` per second. Both are hard guarantees on the command. While a
+saturation is active the controller no longer realises (36) exactly, so the decrease of V (57)
+is not guaranteed then; the recorded ``saturated`` count shows when that happens.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
+
+from microhands.collision import (
+    PairAngles,
+    adaptive_rotation,
+    bracket_rows,
+    collision_pairs,
+    collision_terms,
+    rho,
+)
+from microhands.formation import (
+    formation_pairs,
+    formation_terms,
+    hand_centroids,
+    release_distances,
+)
+from microhands.interface import Command, Measurement, RigDescription
+from microhands.regions import DynamicRegion
+from microhands.stage_control import StageController, StageGains, StageTrajectory
+
+FloatArray = NDArray[np.float64]
+
+
+@dataclass(frozen=True, kw_only=True, slots=True)
+class PaperControllerConfig:
+    """Every constant of the paper's controller (defaults: experiment 1 where the paper says).
+
+    Parameters
+    ----------
+    k_q
+        Region-error gain k_q of (36) (5e-4).
+    L_k
+        Diagonal of the adaptation gain L_k of (37) (1e-5 I).
+    nominal_omega_per_s
+        Nominal Ω_k = κ (n_k B_f + B_o)⁻¹ (38) per hand (diagonal, 1/s), used in
+        Λ_k = S⁻¹ Ω_k S⁻ᵀ of (55), for the start of φ̂_k and for the sampled-data realisation; one
+        pair for all hands or one per hand. The default, 85.1/s, is that of the default rig: four
+        5 µm beads at 20 pN/µm around an 8 µm object in water.
+    chi
+        Exponent χ of the formation potential (17) (2).
+    formation_strength
+        λ_ij of (17), the same for every pair (symmetric, so (53) holds).
+    alpha
+        Weight α of the formation interaction in (36).
+    collision_distance_um
+        r of (26) (3.25 µm in experiment 1).
+    collision_beta
+        Exponent β of the collision potential (27) (4).
+    collision_strength
+        λ of (27)/(29).
+    collision_weight
+        Weight γ of the collision force in (36).
+    collision_guard_fraction
+        Pairs closer than this fraction of r are pushed straight apart (θ = 0) instead of at the
+        angle of (55); ``None`` keeps (55) for every pair (see the module notes).
+    release_speed_ratio
+        c of (21)–(25): how fast a released fingertip moves sideways relative to the formation.
+    rotation_gain_per_s
+        Proportional gain of the hand-rotation loop (to a target angle).
+    max_rotation_rate_rad_s
+        Largest commanded hand rotation rate.
+    max_hand_speed_um_s
+        Saturation of the speed the region term (feedforward and Δξ feedback) asks of a hand,
+        per axis (``None``: none); formation, collision and rotation terms come on top.
+    max_trap_offset_um
+        Saturation of ‖q − (y − z)‖ per fingertip (``None``: none).
+    max_trap_speed_um_s
+        Saturation of the commanded trap speed (``None``: none).
+    sampled_data
+        Realise (36) at the control rate (see the module notes); ``False`` sends (36) verbatim.
+    stage
+        Gains of the stage controller.
+    """
+
+    k_q: float = 5e-4
+    L_k: tuple[float, float] = (1e-5, 1e-5)
+    nominal_omega_per_s: tuple[tuple[float, float], ...] = ((85.1, 85.1),)
+    chi: int = 2
+    formation_strength: float = 1e-3
+    alpha: float = 1.0
+    collision_distance_um: float = 3.25
+    collision_beta: int = 4
+    collision_strength: float = 1e-3
+    collision_weight: float = 1.0
+    collision_guard_fraction: float | None = 0.9
+    release_speed_ratio: int = 1
+    rotation_gain_per_s: float = 2.0
+    max_rotation_rate_rad_s: float = 0.5
+    max_hand_speed_um_s: float | None = 20.0
+    max_trap_offset_um: float | None = 1.25
+    max_trap_speed_um_s: float | None = None
+    sampled_data: bool = True
+    stage: StageGains = field(default_factory=StageGains)
+
+
+def _procrustes_angle(offsets: FloatArray, reference: FloatArray, hand: NDArray[np.int64],
+                      n_hands: int) -> FloatArray:  # fmt: skip
+    """Rotation of each hand's fingertip offsets relative to the reference offsets, (H,)."""
+    cross = reference[:, 0] * offsets[:, 1] - reference[:, 1] * offsets[:, 0]
+    dot = (reference * offsets).sum(axis=1)
+    return np.arctan2(
+        np.bincount(hand, weights=cross, minlength=n_hands),
+        np.bincount(hand, weights=dot, minlength=n_hands),
+    )
+
+
+class PaperController:
+    """The cooperative micro-hand and stage controller of the paper.
+
+    Parameters
+    ----------
+    config
+        Constants.
+    regions
+        The dynamic region of each hand (one region for all hands, or one per hand).
+    stage_trajectory
+        Desired stage trajectory.
+
+    Notes
+    -----
+    Task commands (from a timeline or an operator) are methods: :meth:`set_region`,
+    :meth:`release`, :meth:`rotate_to`, :meth:`rotate_at`, :meth:`set_stage_trajectory`.
+    """
+
+    def __init__(
+        self,
+        config: PaperControllerConfig,
+        regions: Sequence[DynamicRegion],
+        stage_trajectory: StageTrajectory,
+    ) -> None:
+        self.config = config
+        self._regions_in = tuple(regions)
+        self.stage = StageController(gains=config.stage, trajectory=stage_trajectory)
+
+    # -- set-up ------------------------------------------------------------------------------
+    def reset(self, rig: RigDescription, first: Measurement) -> None:
+        """Learn the grasp formations from the first measurement."""
+        cfg = self.config
+        self._period = rig.control_period_s
+        self._hand = rig.fingertip_hand.copy()
+        self._hand_object = rig.hand_object.copy()
+        n_hands = len(self._hand_object)
+        self._n_hands = n_hands
+        member = self._hand >= 0
+        self._member = member
+        self._tips = np.flatnonzero(member)
+        self._tip_hand = self._hand[self._tips]
+        self.regions = list(self._regions_in) * (n_hands if len(self._regions_in) == 1 else 1)
+        if len(self.regions) != n_hands:
+            raise ValueError(f"{len(self._regions_in)} regions given for {n_hands} hands")
+        omega = np.array(cfg.nominal_omega_per_s, dtype=float).reshape(-1, 2)
+        self.nominal_omega = np.broadcast_to(omega, (n_hands, 2)).copy()
+        self.phi_hat = 1.0 / self.nominal_omega - 1.0
+        y = first.fingertip_position_um[self._tips]
+        self._pairs = formation_pairs(self._tip_hand)
+        self._offsets0 = y[self._pairs[:, 0]] - y[self._pairs[:, 1]]
+        self._released = np.zeros(len(self._tips), dtype=bool)
+        self._release_centroid = np.zeros((n_hands, 2))
+        centroid = self._centroids(y)
+        self._reference_offsets = y - centroid[self._tip_hand]
+        self._rotation_target = np.full(n_hands, np.nan)
+        self._rotation_rate = np.zeros(n_hands)
+        self._angle_offset = np.zeros(n_hands)
+        self._last_q = first.fingertip_position_um - first.stage_position_um
+        self._angles = PairAngles.empty(len(self._tips))
+
+    def _centroids(self, y: FloatArray, grasping: NDArray[np.bool_] | None = None) -> FloatArray:
+        return hand_centroids(y, self._tip_hand, self._n_hands, grasping)
+
+    # -- task commands -----------------------------------------------------------------------
+    def set_region(self, hand: int, region: DynamicRegion) -> None:
+        """Give hand ``hand`` a new dynamic region."""
+        self.regions[hand] = region
+
+    def set_stage_trajectory(self, trajectory: StageTrajectory) -> None:
+        """Give the stage a new desired trajectory (the adaptive estimate is kept)."""
+        self.stage.trajectory = trajectory
+
+    def release(self, fingertips: Sequence[int], measurement: Measurement) -> None:
+        """Start repositioning (releasing) the given fingertips from their formations."""
+        index = {int(t): n for n, t in enumerate(self._tips)}
+        for tip in fingertips:
+            self._released[index[int(tip)]] = True
+        y = measurement.fingertip_position_um[self._tips]
+        self._release_centroid = self._centroids(y, ~self._released)
+
+    def rotate_to(self, hand: int, angle_rad: float) -> None:
+        """Turn hand ``hand`` (its formation, hence its object) to ``angle_rad`` from its start."""
+        self._rotation_target[hand] = angle_rad
+        self._rotation_rate[hand] = 0.0
+
+    def rotate_at(self, hand: int, rate_rad_s: float) -> None:
+        """Turn hand ``hand`` at a constant rate (``0`` stops it)."""
+        self._rotation_target[hand] = np.nan
+        self._rotation_rate[hand] = rate_rad_s
+
+    # -- control law -------------------------------------------------------------------------
+    def step(self, measurement: Measurement) -> Command:
+        """Trap positions (FOV frame) and stage input for this frame."""
+        cfg, m = self.config, measurement
+        t, z, z_dot = m.time_s, m.stage_position_um, m.stage_velocity_um_s
+        tips, hand = self._tips, self._tip_hand
+        y = m.fingertip_position_um[tips]
+        x = m.object_position_um[self._hand_object]
+
+        # dynamic regions (9)-(15), reference velocity (34)
+        n_hands = self._n_hands
+        xi = np.zeros((n_hands, 2))
+        potential = np.zeros(n_hands)
+        scaling = np.ones((n_hands, 2))
+        xr_dot = np.zeros((n_hands, 2))
+        for region in {id(r): r for r in self.regions}.values():
+            which = np.array([r is region for r in self.regions])
+            ev = region.evaluate(t, x[which], z, z_dot)
+            xi[which], potential[which] = ev.region_error, ev.potential
+            scaling[which], xr_dot[which] = ev.scaling, ev.xr_dot
+        s_inv = 1.0 / scaling
+
+        # formation keeping (16)-(18) with repositioning (19)-(25)
+        distances = release_distances(
+            y, self._pairs, self._offsets0, self._released, self._release_centroid, hand,
+            cfg.release_speed_ratio,
+        )  # fmt: skip
+        formation = formation_terms(y, self._pairs, distances, cfg.formation_strength, cfg.chi)
+
+        # collision avoidance (26)-(30) with the adaptive rotation of (55)
+        pairs = collision_pairs(y, hand, cfg.collision_distance_um)
+        collision = collision_terms(
+            y, pairs, cfg.collision_distance_um, cfg.collision_beta, cfg.collision_strength
+        )
+        weighted = s_inv * self.nominal_omega * s_inv * xi  # Λ_k Δξ_k, Λ = S⁻¹ Ω S⁻ᵀ
+        w = bracket_rows(pairs, hand, weighted)
+        theta = adaptive_rotation(w, collision.psi, self._angles.previous(pairs))
+        self._angles = self._angles.updated(pairs, theta)
+        guarded = np.zeros(len(pairs), dtype=bool)
+        if cfg.collision_guard_fraction is not None:
+            gap = np.linalg.norm(y[pairs[:, 0]] - y[pairs[:, 1]], axis=1)
+            guarded = gap < cfg.collision_guard_fraction * cfg.collision_distance_um
+            theta = np.where(guarded, 0.0, theta)
+        avoidance = rho(pairs, collision.psi, theta, cfg.collision_strength, len(tips))
+
+        # trap command (36)
+        grasping = ~self._released
+        n_k = np.maximum(np.bincount(hand, weights=grasping.astype(float), minlength=n_hands), 1)
+        region_offset = (1.0 + self.phi_hat) * xr_dot / n_k[:, None] - cfg.k_q * s_inv * xi
+        saturated_hands = np.zeros(n_hands, dtype=bool)
+        if cfg.max_hand_speed_um_s is not None:
+            # the offset o gives the hand the speed n_k Ω_k o in continuous time (8)
+            limit = cfg.max_hand_speed_um_s / (n_k[:, None] * self.nominal_omega)
+            ratio = np.abs(region_offset) / limit
+            worst = ratio.max(axis=1)
+            saturated_hands = worst > 1.0
+            region_offset[saturated_hands] /= worst[saturated_hands, None]
+        interaction = (
+            cfg.k_q * s_inv[hand] * (cfg.alpha * formation.eta + cfg.collision_weight * avoidance)
+        )
+        offset = region_offset[hand] - interaction + self._rotation_offset(y, hand)
+        if cfg.sampled_data:
+            gain, carry = self._sampled_data_terms(n_k)
+            offset = gain[hand] * offset - carry[hand] * z_dot
+        saturated = np.zeros(len(tips), dtype=bool)
+        if cfg.max_trap_offset_um is not None:
+            norm = np.linalg.norm(offset, axis=1)
+            saturated = norm > cfg.max_trap_offset_um
+            offset[saturated] *= (cfg.max_trap_offset_um / norm[saturated])[:, None]
+
+        q = self._last_q.copy()
+        q[tips] = y - z + offset
+        if cfg.max_trap_speed_um_s is not None:
+            step = q - self._last_q
+            length = np.linalg.norm(step, axis=1)
+            limit = cfg.max_trap_speed_um_s * self._period
+            fast = length > limit
+            q[fast] = self._last_q[fast] + step[fast] * (limit / length[fast])[:, None]
+            saturated |= fast[tips]
+        self._last_q = q
+
+        # adaptive law (37), forward Euler over the control period
+        phi_now, theta_z_now = self.phi_hat.copy(), self.stage.estimate.copy()
+        self.phi_hat = self.phi_hat - self._period * np.asarray(cfg.L_k) * xr_dot * s_inv * xi
+        u = self.stage.step(t, z, z_dot, self._period)
+        return Command(
+            trap_position_fov_um=q,
+            stage_input_pN=u,
+            stage_target_um=self.stage.target.copy(),
+            telemetry={
+                "region_error": np.linalg.norm(xi, axis=1),
+                "region_error_vector": xi,
+                "region_potential": potential,
+                "phi_hat": phi_now,
+                "theta_hat_z": theta_z_now,
+                "stage_sliding": self.stage.sliding.copy(),
+                "hand_angle": self._hand_angle(y, hand),
+                "collision_pairs": np.array(float(len(pairs))),
+                "collision_guarded": np.array(float(guarded.sum())),
+                "saturated": np.array(float(saturated.sum())),
+                "speed_limited_hands": np.array(float(saturated_hands.sum())),
+            },
+        )
+
+    def _sampled_data_terms(self, n_k: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """Per hand and axis, the gain g_k and the stage-carry time c_k (module notes)."""
+        rate = n_k[:, None] * self.nominal_omega
+        dt = self._period
+        settled = -np.expm1(-rate * dt)
+        return rate * dt / settled, (dt - settled / rate) / settled
+
+    def _hand_angle(self, y: FloatArray, hand: NDArray[np.int64]) -> FloatArray:
+        grasping = ~self._released
+        centroid = self._centroids(y, grasping)
+        offsets = (y - centroid[hand]) * grasping[:, None]
+        return _procrustes_angle(offsets, self._reference_offsets, hand, self._n_hands)
+
+    def _rotation_offset(self, y: FloatArray, hand: NDArray[np.int64]) -> FloatArray:
+        """Tangential offsets turning each hand about its centre, (F, 2)."""
+        target = self._rotation_target
+        rate = self._rotation_rate.copy()
+        aiming = np.isfinite(target)
+        if aiming.any():
+            error = np.angle(np.exp(1j * (target - self._hand_angle(y, hand))))
+            rate[aiming] = (self.config.rotation_gain_per_s * error)[aiming]
+        limit = self.config.max_rotation_rate_rad_s
+        rate = np.clip(rate, -limit, limit)
+        if not rate.any():
+            return np.zeros_like(y)
+        centre = self._centroids(y, ~self._released)
+        arm = y - centre[hand]
+        tangential = np.stack([-arm[:, 1], arm[:, 0]], axis=1) * rate[hand][:, None]
+        return (1.0 + self.phi_hat[hand]) * tangential * (~self._released)[:, None]
