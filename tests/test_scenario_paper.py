@@ -71,6 +71,7 @@ controller:
   collision_beta: 6
   collision_strength: 3.0e-3
   collision_weight: 0.25
+  collision_guard_fraction: 0.8
   release_speed_ratio: 2
   rotation_gain_per_s: 1.5
   max_rotation_rate_rad_s: 0.3
@@ -107,6 +108,7 @@ EXPECTED_FULL = PaperControllerConfig(
     collision_beta=6,
     collision_strength=3e-3,
     collision_weight=0.25,
+    collision_guard_fraction=0.8,
     release_speed_ratio=2,
     rotation_gain_per_s=1.5,
     max_rotation_rate_rad_s=0.3,

@@ -28,9 +28,9 @@ class Actuation:
     Attributes
     ----------
     trap_stage_um
-        Trap centres in the stage frame at each substep start, (n_substeps, F, 2).
+        Trap centres in the stage frame over each substep, (n_substeps, F, 2).
     stage_position_um
-        Realised stage positions at each substep start, (n_substeps, 2).
+        Realised stage positions at each substep's middle, (n_substeps, 2).
     events
         Limits reached while actuating.
     """

@@ -31,15 +31,17 @@ becomes (36) itself (g → 1, c → 0). At 210 frames/s and n_kΩ_k = 340/s, g =
 
 Collision guard. The angle θ of (55) makes the avoidance forces do no work on V, so hands slide
 around each other; but it can leave a pair with almost no repulsive component (R(θ)ψ nearly
-perpendicular to ψ), and nothing in V keeps hands r apart. Pairs closer than
-``collision_guard_fraction · r`` are therefore pushed straight apart (θ = 0); (55), hence
+perpendicular to ψ), and nothing in V keeps hands r apart: in the rigid-grasp plant two hands on
+a head-on course come to about 0.75 r (``tests/test_paper_controller.py``). Optionally, pairs
+closer than ``collision_guard_fraction · r`` are pushed straight apart (θ = 0); (55), hence
 V̇ ≤ 0, does not hold for such a pair while it is guarded (``collision_guarded`` counts them).
 
-Saturation. The region term of each hand (feedforward and Δξ feedback, the same for all its
+Saturation. The region-error feedback ``k_q S⁻ᵀ Δξ_k`` of each hand (the same for all its
 fingertips) is scaled down, as a whole, so that it asks no axis of the hand for more than
-``max_hand_speed_um_s`` (the β-power region potential grows like distance^(2β−1), so far from the
-region it would ask for absurd speeds). For a region that does not move or scale (ẋ_r = 0) this
-multiplies the −n_k k_q Δξ_kᵀΛ_kΔξ_k term of V̇ by a factor in (0, 1], so V still cannot increase.
+``max_hand_speed_um_s`` (the β-power potential grows like distance^(2β−1), so far from the region
+it would ask for absurd speeds). This multiplies the −n_k k_q Δξ_kᵀΛ_kΔξ_k term of V̇ (57) by a
+factor in (0, 1] and leaves every other term (feedforward, adaptation) as it is, so V still
+cannot increase.
 Then the commanded bead–trap displacement ``q_ki − (y_ki − z)`` is scaled down to at most
 ``max_trap_offset_um`` (default half a bead radius: the Gaussian trap force is then within 12 % of
 linear and far below its peak, so no bead escapes), and successive trap commands are kept within
@@ -108,7 +110,8 @@ class PaperControllerConfig:
         Weight γ of the collision force in (36).
     collision_guard_fraction
         Pairs closer than this fraction of r are pushed straight apart (θ = 0) instead of at the
-        angle of (55); ``None`` keeps (55) for every pair (see the module notes).
+        angle of (55); ``None`` (default, the paper's law) keeps (55) for every pair (see the
+        module notes).
     release_speed_ratio
         c of (21)–(25): how fast a released fingertip moves sideways relative to the formation.
     rotation_gain_per_s
@@ -116,8 +119,8 @@ class PaperControllerConfig:
     max_rotation_rate_rad_s
         Largest commanded hand rotation rate.
     max_hand_speed_um_s
-        Saturation of the speed the region term (feedforward and Δξ feedback) asks of a hand,
-        per axis (``None``: none); formation, collision and rotation terms come on top.
+        Saturation of the speed the region-error feedback asks of a hand, per axis (``None``:
+        none); feedforward, formation, collision and rotation terms come on top.
     max_trap_offset_um
         Saturation of ‖q − (y − z)‖ per fingertip (``None``: none).
     max_trap_speed_um_s
@@ -138,7 +141,7 @@ class PaperControllerConfig:
     collision_beta: int = 4
     collision_strength: float = 1e-3
     collision_weight: float = 1.0
-    collision_guard_fraction: float | None = 0.9
+    collision_guard_fraction: float | None = None
     release_speed_ratio: int = 1
     rotation_gain_per_s: float = 2.0
     max_rotation_rate_rad_s: float = 0.5
@@ -298,15 +301,15 @@ class PaperController:
         # trap command (36)
         grasping = ~self._released
         n_k = np.maximum(np.bincount(hand, weights=grasping.astype(float), minlength=n_hands), 1)
-        region_offset = (1.0 + self.phi_hat) * xr_dot / n_k[:, None] - cfg.k_q * s_inv * xi
+        feedback = cfg.k_q * s_inv * xi
         saturated_hands = np.zeros(n_hands, dtype=bool)
         if cfg.max_hand_speed_um_s is not None:
-            # the offset o gives the hand the speed n_k Ω_k o in continuous time (8)
+            # an offset o gives the hand the speed n_k Ω_k o in continuous time (8)
             limit = cfg.max_hand_speed_um_s / (n_k[:, None] * self.nominal_omega)
-            ratio = np.abs(region_offset) / limit
-            worst = ratio.max(axis=1)
+            worst = (np.abs(feedback) / limit).max(axis=1)
             saturated_hands = worst > 1.0
-            region_offset[saturated_hands] /= worst[saturated_hands, None]
+            feedback[saturated_hands] /= worst[saturated_hands, None]
+        region_offset = (1.0 + self.phi_hat) * xr_dot / n_k[:, None] - feedback
         interaction = (
             cfg.k_q * s_inv[hand] * (cfg.alpha * formation.eta + cfg.collision_weight * avoidance)
         )

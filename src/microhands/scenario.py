@@ -693,6 +693,9 @@ class PaperControllerSection(_ControllerSection):
     collision_beta: Annotated[int, Field(ge=2)] = _default(PaperControllerConfig, "collision_beta")
     collision_strength: Positive = _default(PaperControllerConfig, "collision_strength")
     collision_weight: NonNegative = _default(PaperControllerConfig, "collision_weight")
+    collision_guard_fraction: Annotated[float, Field(gt=0, le=1)] | None = _default(
+        PaperControllerConfig, "collision_guard_fraction"
+    )
     release_speed_ratio: Count = _default(PaperControllerConfig, "release_speed_ratio")
     rotation_gain_per_s: NonNegative = _default(PaperControllerConfig, "rotation_gain_per_s")
     max_rotation_rate_rad_s: Positive = _default(PaperControllerConfig, "max_rotation_rate_rad_s")

@@ -62,8 +62,9 @@ class StageTrajectory:
     Attributes
     ----------
     position_um
-        Realised FOV-origin positions at the start of each substep (quantised when the stage
-        quantises), (n_substeps, 2).
+        Realised FOV-origin positions at the middle of each substep (quantised when the stage
+        quantises), (n_substeps, 2): the plants hold the traps there over the substep, which
+        makes the traps' travel with the stage second-order accurate in the substep.
     end_position_um, end_velocity_um_s
         State at the end of the frame (continuous, unquantised), (2,) each.
     hit_limit
@@ -102,9 +103,9 @@ def advance_stage(
     Returns
     -------
     StageTrajectory
-        Positions at the substep starts and the end state.
+        Positions at the substep midpoints and the end state.
     """
-    times = np.arange(n_substeps + 1) * (frame_s / n_substeps)
+    times = np.append((np.arange(n_substeps) + 0.5) * (frame_s / n_substeps), frame_s)
     position, velocity = stage_response(position_um, velocity_um_s, input_pN, spec, times)
     limits = np.asarray(spec.range_um, dtype=float)
     lower, upper = limits[:, 0], limits[:, 1]
