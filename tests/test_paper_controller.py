@@ -244,3 +244,29 @@ def test_controller_sees_only_measurements() -> None:
     for internal in ("simulator", "contact_plant", "rigid_plant", "actuators", "plant import"):
         assert internal not in source, internal
     assert dataclasses.is_dataclass(PaperControllerConfig)
+
+
+def test_result_file_records_the_controller_signals(tmp_path) -> None:
+    import xarray as xr
+    from typer.testing import CliRunner
+
+    from microhands.cli import app
+
+    example = Path(__file__).resolve().parents[1] / "examples" / "two_hands_circle.yaml"
+    scenario = tmp_path / "short.yaml"
+    scenario.write_text(example.read_text().replace("duration_s: 20.0", "duration_s: 2.0"))
+    out = tmp_path / "run.nc"
+    ran = CliRunner().invoke(app, ["run", str(scenario), "--out", str(out), "--no-progress"])
+    assert ran.exit_code == 0, ran.output
+    with xr.open_dataset(out) as ds:
+        assert ds["region_error"].dims == ("time", "hand")
+        assert ds["phi_hat"].dims == ("time", "hand", "axis")
+        assert ds["theta_hat_z"].dims == ("time", "stage_parameter")
+        assert ds["stage_sliding"].dims == ("time", "axis")
+        assert ds["lyapunov"].dims == ("time",)
+        v = ds["lyapunov"].values
+        parts = sum(ds[f"lyapunov_{p}"].values for p in
+                    ("region", "hand_adaptation", "stage_sliding", "stage_adaptation"))  # fmt: skip
+        np.testing.assert_allclose(v, parts)
+        assert np.diff(v).max() <= 1e-9 * v[0]
+        assert (ds["region_error"].values[-1] < ds["region_error"].values[0]).all()

@@ -109,3 +109,12 @@ class Controller(Protocol):
     def step(self, measurement: Measurement) -> Command:
         """Return the command to hold until the next measurement."""
         ...
+
+
+@runtime_checkable
+class AdaptiveController(Controller, Protocol):
+    """A controller whose Lyapunov function the simulator can evaluate (the paper's)."""
+
+    def adaptation_gains(self) -> tuple[tuple[float, float], tuple[float, float, float, float]]:
+        """Diagonals of the hand adaptation gain L_k and the stage adaptation gain L_s."""
+        ...

@@ -226,6 +226,10 @@ class PaperController:
     def _centroids(self, y: FloatArray, grasping: NDArray[np.bool_] | None = None) -> FloatArray:
         return hand_centroids(y, self._tip_hand, self._n_hands, grasping)
 
+    def adaptation_gains(self) -> tuple[tuple[float, float], tuple[float, float, float, float]]:
+        """Diagonals of L_k and L_s, for evaluating V (:mod:`microhands.lyapunov`)."""
+        return self.config.L_k, self.config.stage.L_s
+
     # -- task commands -----------------------------------------------------------------------
     def set_region(self, hand: int, region: DynamicRegion) -> None:
         """Give hand ``hand`` a new dynamic region."""

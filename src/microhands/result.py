@@ -39,6 +39,25 @@ _SERIES: dict[str, tuple[tuple[str, ...], str, str]] = {
 }
 
 
+TELEMETRY_DIMS: dict[str, tuple[tuple[str, ...], str, str]] = {
+    # controller signals with known meaning: (dims after time, units, description)
+    "region_error": (("hand",), "um^(2beta-1)", "region error norm |Δξ_k| (15)"),
+    "region_error_vector": (("hand", "axis"), "um^(2beta-1)", "region error Δξ_k (15)"),
+    "region_potential": (("hand",), "um^(2beta)", "region potential Q_k (14)"),
+    "phi_hat": (("hand", "axis"), "s", "adaptive estimate φ̂_k (37)"),
+    "theta_hat_z": (("stage_parameter",), "", "stage estimate θ̂z = (m1, m2, b1, b2) (43)"),
+    "stage_sliding": (("axis",), "um/s", "stage sliding vector s (40)"),
+    "hand_angle": (("hand",), "rad", "rotation of each hand's formation since the start"),
+    "lyapunov": ((), "", "Lyapunov function V (48)-(50)"),
+    "lyapunov_region": ((), "", "V: sum of Q_k"),
+    "lyapunov_hand_adaptation": ((), "", "V: hand adaptation terms"),
+    "lyapunov_stage_sliding": ((), "", "V: 1/2 s^T M s"),
+    "lyapunov_stage_adaptation": ((), "", "V: stage adaptation term"),
+}
+"""Dims, units and meaning of the telemetry of the paper's controller; other signals get
+generic dims ``<name>_dim<i>``."""
+
+
 @dataclass(kw_only=True)
 class SimulationResult:
     """Recorded run.
@@ -91,8 +110,13 @@ class SimulationResult:
                 ("time", *dims), values, {"units": units, "long_name": description}
             )
         for name, values in self.telemetry.items():
-            dims = tuple(f"{name}_dim{i}" for i in range(values.ndim - 1))
-            data_vars[f"telemetry_{name}"] = xr.Variable(("time", *dims), values)
+            if name in TELEMETRY_DIMS and len(TELEMETRY_DIMS[name][0]) == values.ndim - 1:
+                dims, units, description = TELEMETRY_DIMS[name]
+                attrs = {"units": units, "long_name": description}
+            else:
+                dims = tuple(f"{name}_dim{i}" for i in range(values.ndim - 1))
+                attrs = {}
+            data_vars[name] = xr.Variable(("time", *dims), values, {**attrs, "role": "telemetry"})
         data_vars["fingertip_hand"] = xr.Variable(
             ("fingertip",), self.fingertip_hand, {"long_name": "hand of each fingertip, -1: none"}
         )
@@ -125,9 +149,9 @@ class SimulationResult:
         """Rebuild a result from :meth:`to_dataset`'s output."""
         series = {name: ds[name].values for name in _SERIES if name in ds}
         telemetry = {
-            str(name)[len("telemetry_") :]: ds[name].values
+            str(name): ds[name].values
             for name in ds.data_vars
-            if str(name).startswith("telemetry_")
+            if ds[name].attrs.get("role") == "telemetry"
         }
         events = [
             Event(time_s=float(t), kind=str(k), body=str(b), other=str(o), value=float(v))  # type: ignore[arg-type]

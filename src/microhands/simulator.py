@@ -16,7 +16,8 @@ from rich.progress import Progress
 from microhands.config import SimulationSetup
 from microhands.contact_plant import ContactPlant
 from microhands.errors import SimulationError
-from microhands.interface import Command, Controller, RigDescription
+from microhands.interface import AdaptiveController, Command, Controller, RigDescription
+from microhands.lyapunov import lyapunov_parts
 from microhands.measurement import GaussianDelayedMeasurement, MeasurementModel
 from microhands.plant import FrameReport, Plant
 from microhands.result import SimulationResult, describe
@@ -123,7 +124,10 @@ def simulate(
     Returns
     -------
     SimulationResult
-        Time series, events and provenance.
+        Time series, events and provenance. For an
+        :class:`~microhands.interface.AdaptiveController` (the paper's), the telemetry also holds
+        the Lyapunov function V of (48)–(50) and its parts at every recorded frame, evaluated
+        with the plant's true parameters.
 
     Raises
     ------
@@ -184,7 +188,7 @@ def simulate(
         "fov_y_um": setup.rig.fov_um[1],
         "scenario": scenario_text or "",
     }
-    return SimulationResult(
+    result = SimulationResult(
         time=recorder.time,
         series=recorder.series,
         telemetry=recorder.telemetry,
@@ -197,3 +201,7 @@ def simulate(
         events=events,
         attrs=attrs,
     )
+    if isinstance(controller, AdaptiveController):
+        hand_gain, stage_gain = controller.adaptation_gains()
+        result.telemetry.update(lyapunov_parts(result, setup, hand_gain, stage_gain))
+    return result
