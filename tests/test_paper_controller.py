@@ -86,8 +86,9 @@ def test_lyapunov_function_never_increases(rigid_two_hands) -> None:
     setup, config, _, result = rigid_two_hands
     parts = lyapunov_parts(result, setup, config.L_k, config.stage.L_s)
     v = parts["lyapunov"]
-    # tolerance: the RK4 plant and the Euler adaptation are exact to ~1e-9 of V(0) per frame
+    # tolerance: the sampled-data realisation is exact to O(Δt²); 1e-9 of V(0) per frame
     assert np.diff(v).max() <= 1e-9 * v[0]
+    assert result["speed_limited_hands"].max() > 0  # ... including while the hand-speed cap acts
     assert v[-1] < 1e-6 * v[0]
 
 
@@ -270,3 +271,24 @@ def test_result_file_records_the_controller_signals(tmp_path) -> None:
         np.testing.assert_allclose(v, parts)
         assert np.diff(v).max() <= 1e-9 * v[0]
         assert (ds["region_error"].values[-1] < ds["region_error"].values[0]).all()
+
+
+def test_formation_scaling_opens_a_hand() -> None:
+    """S_ij of (16): scaling a hand's desired offsets by 1.3 spreads its fingertips by 1.3."""
+    layout = _hands([(40.0, 30.0)])
+
+    class _Open(_ReleaseAt):
+        def step(self, measurement: Measurement) -> Command:
+            if not self.done and measurement.time_s >= self.time_s:
+                self.inner.set_formation_scaling(0, 1.3 * np.eye(2))
+                self.done = True
+            return self.inner.step(measurement)
+
+    _, _, _, result = _run(
+        layout, plant="contact", duration_s=6.0, brownian=True,
+        regions=[_circle((40.0, 30.0), 10.0)], wrap=lambda c: _Open(c, 0.5, []),
+    )  # fmt: skip
+    y = result["y"]
+    pair = np.linalg.norm(y[:, :, None] - y[:, None, :], axis=-1)
+    ratio = pair[-1][np.triu_indices(4, 1)] / pair[0][np.triu_indices(4, 1)]
+    np.testing.assert_allclose(ratio, 1.3, rtol=0.03)

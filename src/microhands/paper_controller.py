@@ -213,6 +213,7 @@ class PaperController:
         y = first.fingertip_position_um[self._tips]
         self._pairs = formation_pairs(self._tip_hand)
         self._offsets0 = y[self._pairs[:, 0]] - y[self._pairs[:, 1]]
+        self._pair_scaling = np.broadcast_to(np.eye(2), (len(self._pairs), 2, 2)).copy()
         self._released = np.zeros(len(self._tips), dtype=bool)
         self._release_centroid = np.zeros((n_hands, 2))
         centroid = self._centroids(y)
@@ -238,6 +239,15 @@ class PaperController:
     def set_stage_trajectory(self, trajectory: StageTrajectory) -> None:
         """Give the stage a new desired trajectory (the adaptive estimate is kept)."""
         self.stage.trajectory = trajectory
+
+    def set_formation_scaling(self, hand: int, scaling: FloatArray) -> None:
+        """Scale the desired offsets of every fingertip pair of ``hand``: S_ij of (16).
+
+        ``scaling`` is a (2, 2) matrix applied to the grasp's initial offsets Δy_ij0 (``1.1·I``
+        opens the hand by 10 %, ``I`` restores it).
+        """
+        members = self._tip_hand[self._pairs[:, 0]] == hand
+        self._pair_scaling[members] = np.asarray(scaling, dtype=float)
 
     def release(self, fingertips: Sequence[int], measurement: Measurement) -> None:
         """Start repositioning (releasing) the given fingertips from their formations."""
@@ -281,7 +291,8 @@ class PaperController:
 
         # formation keeping (16)-(18) with repositioning (19)-(25)
         distances = release_distances(
-            y, self._pairs, self._offsets0, self._released, self._release_centroid, hand,
+            y, self._pairs, np.einsum("pij,pj->pi", self._pair_scaling, self._offsets0),
+            self._released, self._release_centroid, hand,
             cfg.release_speed_ratio,
         )  # fmt: skip
         formation = formation_terms(y, self._pairs, distances, cfg.formation_strength, cfg.chi)
