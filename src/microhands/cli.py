@@ -140,9 +140,29 @@ def plot(
         if not all(np.isfinite(instants)):
             _fail(f"--times {times}: times must be finite")
     stem = result_file.stem
-    snapshots = plotting.snapshot_panels(result, instants, out / f"{stem}_snapshots.png")
+    snapshots = plotting.snapshot_panels(
+        result, instants, out / f"{stem}_snapshots.png", _region_shapes(result)
+    )
     overview = plotting.overview_figure(result, out / f"{stem}_overview.png")
     typer.echo(f"wrote {snapshots} and {overview}")
+
+
+def _region_shapes(result: object) -> list | None:
+    """Region shapes of the paper's controller in the result's own scenario, if it has one."""
+    from microhands.paper_controller import PaperController
+    from microhands.scenario import parse_scenario
+
+    text = str(getattr(result, "attrs", {}).get("scenario", ""))
+    if not text:
+        return None
+    try:
+        scenario = parse_scenario(text)
+        controller = scenario.make_controller(scenario.to_setup())
+    except ScenarioError:
+        return None
+    if not isinstance(controller, PaperController):
+        return None
+    return [region.shape for region in controller.initial_regions]
 
 
 @app.command("check-physics")

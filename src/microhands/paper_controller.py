@@ -227,6 +227,11 @@ class PaperController:
     def _centroids(self, y: FloatArray, grasping: NDArray[np.bool_] | None = None) -> FloatArray:
         return hand_centroids(y, self._tip_hand, self._n_hands, grasping)
 
+    @property
+    def initial_regions(self) -> tuple[DynamicRegion, ...]:
+        """The regions the controller was built with (one for all hands, or one per hand)."""
+        return self._regions_in
+
     def adaptation_gains(self) -> tuple[tuple[float, float], tuple[float, float, float, float]]:
         """Diagonals of L_k and L_s, for evaluating V (:mod:`microhands.lyapunov`)."""
         return self.config.L_k, self.config.stage.L_s
@@ -282,11 +287,13 @@ class PaperController:
         potential = np.zeros(n_hands)
         scaling = np.ones((n_hands, 2))
         xr_dot = np.zeros((n_hands, 2))
+        reference = np.zeros((n_hands, 2))
         for region in {id(r): r for r in self.regions}.values():
             which = np.array([r is region for r in self.regions])
             ev = region.evaluate(t, x[which], z, z_dot)
             xi[which], potential[which] = ev.region_error, ev.potential
             scaling[which], xr_dot[which] = ev.scaling, ev.xr_dot
+            reference[which] = ev.reference_um
         s_inv = 1.0 / scaling
 
         # formation keeping (16)-(18) with repositioning (19)-(25)
@@ -361,6 +368,8 @@ class PaperController:
                 "region_error": np.linalg.norm(xi, axis=1),
                 "region_error_vector": xi,
                 "region_potential": potential,
+                "region_reference": reference,
+                "region_scaling": scaling,
                 "phi_hat": phi_now,
                 "theta_hat_z": theta_z_now,
                 "stage_sliding": self.stage.sliding.copy(),

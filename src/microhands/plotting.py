@@ -14,6 +14,7 @@ import numpy as np
 from matplotlib.axes import Axes
 from matplotlib.patches import Circle, Ellipse, Rectangle
 
+from microhands.regions import Region
 from microhands.result import SimulationResult
 
 HAND_COLOURS = plt.get_cmap("tab10").colors
@@ -23,10 +24,48 @@ def _frame_at(result: SimulationResult, time_s: float) -> int:
     return int(np.clip(np.searchsorted(result.time, time_s), 0, len(result.time) - 1))
 
 
-def draw_fov(ax: Axes, result: SimulationResult, frame: int) -> None:
-    """Draw the FOV at one frame, stage frame: objects, beads (coloured by hand), traps, trails."""
+def draw_regions(
+    ax: Axes,
+    result: SimulationResult,
+    frame: int,
+    shapes: Sequence[Region],
+    fov: tuple[float, float],
+) -> None:
+    """Outline each hand's dynamic region (``max_l h_l = 0``) at one frame, dashed green.
+
+    ``shapes`` holds the region shape of each hand (or one for all); the reference point and the
+    scaling come from the recorded telemetry ``region_reference`` and ``region_scaling``.
+    """
+    if "region_reference" not in result.telemetry:
+        return
+    z = result["z"][frame]
+    gx, gy = np.meshgrid(
+        np.linspace(z[0] - 2, z[0] + fov[0] + 2, 240), np.linspace(z[1] - 2, z[1] + fov[1] + 2, 180)
+    )
+    points = np.stack([gx.ravel(), gy.ravel()], axis=1)
+    drawn = set()
+    for k in range(result["region_reference"].shape[1]):
+        shape = shapes[k] if len(shapes) > 1 else shapes[0]
+        reference = result["region_reference"][frame, k]
+        scaling = result["region_scaling"][frame, k]
+        key = (id(shape), *np.round(reference, 6), *np.round(scaling, 6))
+        if key in drawn:
+            continue
+        drawn.add(key)
+        h, _ = shape.constraints((points - reference) / scaling)
+        ax.contour(gx, gy, h.max(axis=1).reshape(gx.shape), levels=[0.0], colors="forestgreen",
+                   linestyles="--", linewidths=1.2)  # fmt: skip
+
+
+def draw_fov(
+    ax: Axes, result: SimulationResult, frame: int, shapes: Sequence[Region] | None = None
+) -> None:
+    """Draw the FOV at one frame, stage frame: objects, beads (coloured by hand), traps, trails,
+    and the regions when their ``shapes`` are given."""
     z = result["z"][frame]
     fov = (float(result.attrs["fov_x_um"]), float(result.attrs["fov_y_um"]))
+    if shapes:
+        draw_regions(ax, result, frame, shapes, fov)
     ax.add_patch(Rectangle(tuple(z), *fov, fill=False, lw=1.0, ls="--", color="0.4"))
     for k, (centre, angle, axes) in enumerate(
         zip(result["x"][frame], result["theta"][frame], result.object_semi_axes_um, strict=True)
@@ -52,11 +91,17 @@ def draw_fov(ax: Axes, result: SimulationResult, frame: int) -> None:
     ax.set_ylabel("y (µm)")
 
 
-def snapshot_panels(result: SimulationResult, times_s: Sequence[float], path: str | Path) -> Path:
-    """Save a row of FOV panels at the given times (beads, traps ``+``, objects, FOV dashed)."""
+def snapshot_panels(
+    result: SimulationResult,
+    times_s: Sequence[float],
+    path: str | Path,
+    shapes: Sequence[Region] | None = None,
+) -> Path:
+    """Save a row of FOV panels at the given times (beads, traps ``+``, objects, FOV dashed,
+    regions dashed green when their ``shapes`` are given)."""
     fig, axes = plt.subplots(1, len(times_s), figsize=(4.2 * len(times_s), 3.8), squeeze=False)
     for ax, t in zip(axes[0], times_s, strict=True):
-        draw_fov(ax, result, _frame_at(result, t))
+        draw_fov(ax, result, _frame_at(result, t), shapes)
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)

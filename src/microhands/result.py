@@ -44,6 +44,8 @@ TELEMETRY_DIMS: dict[str, tuple[tuple[str, ...], str, str]] = {
     "region_error": (("hand",), "um^(2beta-1)", "region error norm |Δξ_k| (15)"),
     "region_error_vector": (("hand", "axis"), "um^(2beta-1)", "region error Δξ_k (15)"),
     "region_potential": (("hand",), "um^(2beta)", "region potential Q_k (14)"),
+    "region_reference": (("hand", "axis"), "um", "reference point x_o of each hand's region"),
+    "region_scaling": (("hand", "axis"), "", "scaling S(t) of each hand's region (diagonal)"),
     "phi_hat": (("hand", "axis"), "s", "adaptive estimate φ̂_k (37)"),
     "theta_hat_z": (("stage_parameter",), "", "stage estimate θ̂z = (m1, m2, b1, b2) (43)"),
     "stage_sliding": (("axis",), "um/s", "stage sliding vector s (40)"),
