@@ -223,6 +223,10 @@ class PaperController:
         self._angle_offset = np.zeros(n_hands)
         self._last_q = first.fingertip_position_um - first.stage_position_um
         self._angles = PairAngles.empty(len(self._tips))
+        self._parked = np.zeros(len(self._tips), dtype=bool)
+        self._active = np.ones(n_hands, dtype=bool)
+        self._object_weights = np.zeros((n_hands, len(first.object_position_um)))
+        self._object_weights[np.arange(n_hands), self._hand_object] = 1.0
 
     def _centroids(self, y: FloatArray, grasping: NDArray[np.bool_] | None = None) -> FloatArray:
         return hand_centroids(y, self._tip_hand, self._n_hands, grasping)
@@ -262,6 +266,48 @@ class PaperController:
         y = measurement.fingertip_position_um[self._tips]
         self._release_centroid = self._centroids(y, ~self._released)
 
+    def merge_hands(self, keep: int, other: int, measurement: Measurement) -> None:
+        """Make hands ``keep`` and ``other`` one hand holding both objects as one.
+
+        The merged hand holds the mean position of the two objects as its object, with every
+        fingertip of both hands that is not released; released fingertips are parked (their
+        traps stay on them). Its formation is re-learnt from the current positions, its
+        rotation angle restarts from 0, and its nominal Ω is that of the combined drag,
+        ``1/(1/Ω_keep + 1/Ω_other)`` (38); ``other`` becomes inactive.
+        """
+        if keep == other or not (self._active[keep] and self._active[other]):
+            raise ValueError(f"cannot merge hands {keep} and {other}")
+        members = self._tip_hand == other
+        self._tip_hand = np.where(members, keep, self._tip_hand)
+        self._parked |= self._released & (self._tip_hand == keep)
+        self._released &= ~self._parked
+        weights = (self._object_weights[keep] + self._object_weights[other]) > 0
+        self._object_weights[keep] = weights / weights.sum()
+        self._object_weights[other] = 0.0
+        self._active[other] = False
+        self.nominal_omega[keep] = 1.0 / (
+            1.0 / self.nominal_omega[keep] + 1.0 / self.nominal_omega[other]
+        )
+        self.phi_hat[keep] = 1.0 / self.nominal_omega[keep] - 1.0
+        y = measurement.fingertip_position_um[self._tips]
+        self._pairs = formation_pairs(np.where(self._parked, -1, self._tip_hand))
+        self._offsets0 = y[self._pairs[:, 0]] - y[self._pairs[:, 1]]
+        self._pair_scaling = np.broadcast_to(np.eye(2), (len(self._pairs), 2, 2)).copy()
+        grasping = ~self._released & ~self._parked
+        centroid = self._centroids(y, grasping)
+        merged = self._tip_hand == keep
+        self._reference_offsets[merged] = np.where(
+            grasping[merged, None], y[merged] - centroid[keep], 0.0
+        )
+        self._rotation_target[[keep, other]] = np.nan
+        self._rotation_rate[[keep, other]] = 0.0
+        self._angles = PairAngles.empty(len(self._tips))
+
+    @property
+    def active_hands(self) -> NDArray[np.bool_]:
+        """Which hands are still in use (a merged-away hand is not)."""
+        return self._active.copy()
+
     def rotate_to(self, hand: int, angle_rad: float) -> None:
         """Turn hand ``hand`` (its formation, hence its object) to ``angle_rad`` from its start."""
         self._rotation_target[hand] = angle_rad
@@ -279,7 +325,7 @@ class PaperController:
         t, z, z_dot = m.time_s, m.stage_position_um, m.stage_velocity_um_s
         tips, hand = self._tips, self._tip_hand
         y = m.fingertip_position_um[tips]
-        x = m.object_position_um[self._hand_object]
+        x = self._object_weights @ m.object_position_um  # a merged hand holds several objects
 
         # dynamic regions (9)-(15), reference velocity (34)
         n_hands = self._n_hands
@@ -294,6 +340,7 @@ class PaperController:
             xi[which], potential[which] = ev.region_error, ev.potential
             scaling[which], xr_dot[which] = ev.scaling, ev.xr_dot
             reference[which] = ev.reference_um
+        xi[~self._active], potential[~self._active] = 0.0, 0.0
         s_inv = 1.0 / scaling
 
         # formation keeping (16)-(18) with repositioning (19)-(25)
@@ -305,7 +352,7 @@ class PaperController:
         formation = formation_terms(y, self._pairs, distances, cfg.formation_strength, cfg.chi)
 
         # collision avoidance (26)-(30) with the adaptive rotation of (55)
-        pairs = collision_pairs(y, hand, cfg.collision_distance_um)
+        pairs = collision_pairs(y, np.where(self._parked, -1, hand), cfg.collision_distance_um)
         collision = collision_terms(
             y, pairs, cfg.collision_distance_um, cfg.collision_beta, cfg.collision_strength
         )
@@ -321,7 +368,7 @@ class PaperController:
         avoidance = rho(pairs, collision.psi, theta, cfg.collision_strength, len(tips))
 
         # trap command (36)
-        grasping = ~self._released
+        grasping = ~self._released & ~self._parked
         n_k = np.maximum(np.bincount(hand, weights=grasping.astype(float), minlength=n_hands), 1)
         feedback = cfg.k_q * s_inv * xi
         saturated_hands = np.zeros(n_hands, dtype=bool)
@@ -339,6 +386,7 @@ class PaperController:
         if cfg.sampled_data:
             gain, carry = self._sampled_data_terms(n_k)
             offset = gain[hand] * offset - carry[hand] * z_dot
+        offset[self._parked] = 0.0  # parked fingertips hold still
         saturated = np.zeros(len(tips), dtype=bool)
         if cfg.max_trap_offset_um is not None:
             norm = np.linalg.norm(offset, axis=1)
@@ -389,7 +437,7 @@ class PaperController:
         return rate * dt / settled, (dt - settled / rate) / settled
 
     def _hand_angle(self, y: FloatArray, hand: NDArray[np.int64]) -> FloatArray:
-        grasping = ~self._released
+        grasping = ~self._released & ~self._parked
         centroid = self._centroids(y, grasping)
         offsets = (y - centroid[hand]) * grasping[:, None]
         return _procrustes_angle(offsets, self._reference_offsets, hand, self._n_hands)
@@ -406,7 +454,8 @@ class PaperController:
         rate = np.clip(rate, -limit, limit)
         if not rate.any():
             return np.zeros_like(y)
-        centre = self._centroids(y, ~self._released)
+        grasping = ~self._released & ~self._parked
+        centre = self._centroids(y, grasping)
         arm = y - centre[hand]
         tangential = np.stack([-arm[:, 1], arm[:, 0]], axis=1) * rate[hand][:, None]
-        return (1.0 + self.phi_hat[hand]) * tangential * (~self._released)[:, None]
+        return (1.0 + self.phi_hat[hand]) * tangential * grasping[:, None]
