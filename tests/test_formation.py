@@ -219,7 +219,9 @@ def test_release_offsets_grow_linearly_with_displacement_in_any_direction() -> N
         perp = np.array([-motion[1], motion[0]])
         centroid = y[:3].mean(axis=0)
         perp *= np.sign(perp @ (y[3] - centroid))
-        expected_shift = size * (-motion + c * perp)
+        # left behind (−δ) only when it is behind its formation; ahead it would hit the object
+        behind = motion @ (y[3] - centroid) <= 0
+        expected_shift = size * (-motion * behind + c * perp)
         for p, (i, j) in enumerate(pairs):
             sign = int(i == 3) - int(j == 3)
             np.testing.assert_allclose(offsets[p], offsets0[p] + sign * expected_shift, atol=1e-12)

@@ -64,6 +64,7 @@ controller:
   k_q: 2.0e-3
   L_k: [3.0e-5, 4.0e-5]
   nominal_omega_per_s: [[100, 110], [120, 130]]
+  nominal_bead_relaxation_s: 3.0e-3
   chi: 3
   formation_strength: 2.0e-3
   alpha: 0.5
@@ -101,6 +102,7 @@ EXPECTED_FULL = PaperControllerConfig(
     k_q=2e-3,
     L_k=(3e-5, 4e-5),
     nominal_omega_per_s=((100.0, 110.0), (120.0, 130.0)),
+    nominal_bead_relaxation_s=3e-3,
     chi=3,
     formation_strength=2e-3,
     alpha=0.5,
@@ -214,7 +216,11 @@ def test_defaults_are_the_dataclass_defaults() -> None:
     controller = scenario.make_controller(setup)
     assert isinstance(controller, PaperController)
     omega = tuple(tuple(row) for row in true_omega_per_s(setup).tolist())
-    assert controller.config == PaperControllerConfig(nominal_omega_per_s=omega)
+    rig = setup.rig
+    relaxation = rig.bead.drag_pN_s_per_um(rig.medium) / rig.trap.stiffness_pN_per_um
+    assert controller.config == PaperControllerConfig(
+        nominal_omega_per_s=omega, nominal_bead_relaxation_s=relaxation
+    )
     assert controller.config.stage == StageGains()
     # no stage trajectory: hold at the rig's initial stage position
     assert controller.stage.trajectory == HoldTrajectory(position_um=(3.0, -4.0))

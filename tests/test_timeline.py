@@ -271,11 +271,6 @@ def test_actions_take_effect(rigid_run) -> None:
     assert isinstance(task, AdaptiveController) and "lyapunov" in result.telemetry
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="PaperController.rotate_at turns a rigid hand about 4x "
-    "faster than commanded (0.85 rad/s for 0.2 rad/s); not a timeline matter",
-)
 def test_rotate_at_turns_at_the_commanded_rate(rigid_run) -> None:
     _, result = rigid_run
     t, angle = result.time, result["hand_angle"][:, 0]

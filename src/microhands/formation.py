@@ -253,6 +253,10 @@ def release_displacements(
 ) -> FloatArray:
     """Change ``|δ| e_r = −δ + c |δ| p̂_r`` of the desired position of each released fingertip.
 
+    A released fingertip ahead of its formation (in the direction of motion) drops the ``−δ``
+    term: being left behind would push it into the object it releases, so it keeps pace and only
+    moves off sideways, ``c |δ| p̂_r``.
+
     Parameters
     ----------
     y
@@ -292,7 +296,10 @@ def release_displacements(
     left = np.stack((-motion[:, 1], motion[:, 0]), axis=1)
     side = np.einsum("pa,pa->p", y[r] - np.where(np.isfinite(centre), centre, 0.0), left)
     perpendicular = np.where(side >= 0, 1.0, -1.0)[:, None] * left
-    out[r] = -delta + relative_speed * size[:, None] * perpendicular
+    # a fingertip ahead of its formation is not left behind: that would drive it into the object
+    # it is releasing; it keeps pace with the formation and only moves off sideways
+    ahead = np.einsum("pa,pa->p", y[r] - np.where(np.isfinite(centre), centre, 0.0), motion) > 0
+    out[r] = np.where(ahead[:, None], 0.0, -delta) + relative_speed * size[:, None] * perpendicular
     return out
 
 

@@ -94,6 +94,11 @@ class PaperControllerConfig:
         Λ_k = S⁻¹ Ω_k S⁻ᵀ of (55), for the start of φ̂_k and for the sampled-data realisation; one
         pair for all hands or one per hand. The default, 85.1/s, is that of the default rig: four
         5 µm beads at 20 pN/µm around an 8 µm object in water.
+    nominal_bead_relaxation_s
+        Nominal γ_b/κ of one fingertip (s): a tangential offset ``τ ω ẑ × ℓ`` of every fingertip
+        turns a hand at ω when its object's rotational drag is small next to the fingertips'
+        (default: the default rig's 2.1 ms); the angle loop of :meth:`PaperController.rotate_to`
+        corrects the rest.
     chi
         Exponent χ of the formation potential (17) (2).
     formation_strength
@@ -134,6 +139,7 @@ class PaperControllerConfig:
     k_q: float = 5e-4
     L_k: tuple[float, float] = (1e-5, 1e-5)
     nominal_omega_per_s: tuple[tuple[float, float], ...] = ((85.1, 85.1),)
+    nominal_bead_relaxation_s: float = 2.1e-3
     chi: int = 2
     formation_strength: float = 1e-3
     alpha: float = 1.0
@@ -220,6 +226,7 @@ class PaperController:
         self._reference_offsets = y - centroid[self._tip_hand]
         self._rotation_target = np.full(n_hands, np.nan)
         self._rotation_rate = np.zeros(n_hands)
+        self._rotation_start = np.full((n_hands, 2), np.nan)  # (time, angle) of a rotate_at
         self._angle_offset = np.zeros(n_hands)
         self._last_q = first.fingertip_position_um - first.stage_position_um
         self._angles = PairAngles.empty(len(self._tips))
@@ -314,9 +321,14 @@ class PaperController:
         self._rotation_rate[hand] = 0.0
 
     def rotate_at(self, hand: int, rate_rad_s: float) -> None:
-        """Turn hand ``hand`` at a constant rate (``0`` stops it)."""
+        """Turn hand ``hand`` at a constant rate (``0`` stops it).
+
+        The rate is a feedforward plus the angle loop on the angle it should have reached, so the
+        mean rate is the commanded one whatever the error of the nominal rotational response.
+        """
         self._rotation_target[hand] = np.nan
         self._rotation_rate[hand] = rate_rad_s
+        self._rotation_start[hand] = np.nan
 
     # -- control law -------------------------------------------------------------------------
     def step(self, measurement: Measurement) -> Command:
@@ -352,7 +364,10 @@ class PaperController:
         formation = formation_terms(y, self._pairs, distances, cfg.formation_strength, cfg.chi)
 
         # collision avoidance (26)-(30) with the adaptive rotation of (55)
-        pairs = collision_pairs(y, np.where(self._parked, -1, hand), cfg.collision_distance_um)
+        # released and parked fingertips take no part: they are on their way out of the contact
+        # they were released for, and would otherwise hold the hands apart at it
+        leaving = self._parked | self._released
+        pairs = collision_pairs(y, np.where(leaving, -1, hand), cfg.collision_distance_um)
         collision = collision_terms(
             y, pairs, cfg.collision_distance_um, cfg.collision_beta, cfg.collision_strength
         )
@@ -382,7 +397,7 @@ class PaperController:
         interaction = (
             cfg.k_q * s_inv[hand] * (cfg.alpha * formation.eta + cfg.collision_weight * avoidance)
         )
-        offset = region_offset[hand] - interaction + self._rotation_offset(y, hand)
+        offset = region_offset[hand] - interaction + self._rotation_offset(t, y, hand)
         if cfg.sampled_data:
             gain, carry = self._sampled_data_terms(n_k)
             offset = gain[hand] * offset - carry[hand] * z_dot
@@ -442,14 +457,23 @@ class PaperController:
         offsets = (y - centroid[hand]) * grasping[:, None]
         return _procrustes_angle(offsets, self._reference_offsets, hand, self._n_hands)
 
-    def _rotation_offset(self, y: FloatArray, hand: NDArray[np.int64]) -> FloatArray:
+    def _rotation_offset(self, t: float, y: FloatArray, hand: NDArray[np.int64]) -> FloatArray:
         """Tangential offsets turning each hand about its centre, (F, 2)."""
-        target = self._rotation_target
         rate = self._rotation_rate.copy()
-        aiming = np.isfinite(target)
-        if aiming.any():
-            error = np.angle(np.exp(1j * (target - self._hand_angle(y, hand))))
-            rate[aiming] = (self.config.rotation_gain_per_s * error)[aiming]
+        turning = rate != 0.0
+        aiming = np.isfinite(self._rotation_target)
+        if aiming.any() or turning.any():
+            angle = self._hand_angle(y, hand)
+            fresh = turning & ~np.isfinite(self._rotation_start[:, 0])
+            self._rotation_start[fresh] = np.stack([np.full(fresh.sum(), t), angle[fresh]], 1)
+            target = np.where(
+                aiming,
+                self._rotation_target,
+                self._rotation_start[:, 1] + rate * (t - self._rotation_start[:, 0]),
+            )
+            error = np.angle(np.exp(1j * (target - angle)))
+            feedback = self.config.rotation_gain_per_s * error
+            rate = np.where(aiming, feedback, np.where(turning, rate + feedback, 0.0))
         limit = self.config.max_rotation_rate_rad_s
         rate = np.clip(rate, -limit, limit)
         if not rate.any():
@@ -458,4 +482,4 @@ class PaperController:
         centre = self._centroids(y, grasping)
         arm = y - centre[hand]
         tangential = np.stack([-arm[:, 1], arm[:, 0]], axis=1) * rate[hand][:, None]
-        return (1.0 + self.phi_hat[hand]) * tangential * grasping[:, None]
+        return self.config.nominal_bead_relaxation_s * tangential * grasping[:, None]

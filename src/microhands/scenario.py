@@ -686,8 +686,8 @@ class StageGainsSection(_Section):
         return StageGains(**_tupled(self.model_dump()))
 
 
-_NOT_CONFIG = frozenset({"kind", "nominal_omega_per_s", "stage", "region", "regions",
-                         "stage_trajectory"})  # fmt: skip
+_NOT_CONFIG = frozenset({"kind", "nominal_omega_per_s", "nominal_bead_relaxation_s", "stage",
+                         "region", "regions", "stage_trajectory"})  # fmt: skip
 """Fields of :class:`PaperControllerSection` that are not copied to the config as they are."""
 
 
@@ -701,6 +701,9 @@ class PaperControllerSection(_ControllerSection):
         Nominal Ω_k (1/s) of Λ_k = S⁻¹ Ω_k S⁻ᵀ and of the start of φ̂_k: one ``[Ωx, Ωy]`` for
         every hand or one per hand; ``null`` (the default) takes the Ω_k that the scenario's own
         physics gives each hand, :func:`microhands.lyapunov.true_omega_per_s`.
+    ``nominal_bead_relaxation_s``
+        Nominal γ_b/κ of a fingertip (s), for the rotation term; ``null`` (the default) takes
+        the scenario's own bead drag over its trap stiffness.
     ``stage``
         Stage controller gains, :class:`StageGainsSection`.
     ``region`` / ``regions``
@@ -713,6 +716,7 @@ class PaperControllerSection(_ControllerSection):
     k_q: Positive = _default(PaperControllerConfig, "k_q")
     L_k: PositiveVec2 = _default(PaperControllerConfig, "L_k")
     nominal_omega_per_s: list[PositiveVec2] | None = None
+    nominal_bead_relaxation_s: Positive | None = None
     chi: Count = _default(PaperControllerConfig, "chi")
     formation_strength: Positive = _default(PaperControllerConfig, "formation_strength")
     alpha: NonNegative = _default(PaperControllerConfig, "alpha")
@@ -778,9 +782,14 @@ class PaperControllerSection(_ControllerSection):
             )
         else:
             omega = _tupled(self.nominal_omega_per_s)
+        relaxation = self.nominal_bead_relaxation_s
+        if relaxation is None:
+            rig = setup.rig
+            relaxation = rig.bead.drag_pN_s_per_um(rig.medium) / rig.trap.stiffness_pN_per_um
         config = PaperControllerConfig(
             **_tupled(self.model_dump(exclude=_NOT_CONFIG)),
             nominal_omega_per_s=omega,
+            nominal_bead_relaxation_s=relaxation,
             stage=self.stage.build(),
         )
         if self.region is not None:
