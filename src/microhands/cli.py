@@ -1,4 +1,5 @@
-"""The ``microhands`` command line: ``validate`` and ``run`` scenario files.
+"""The ``microhands`` command line: ``validate``, ``run`` and ``plot`` scenario files,
+``reproduce`` the paper's experiments, ``check-physics``.
 
 Bad input of any kind (see :mod:`microhands.scenario`) prints one line ``error: <message>`` to
 stderr and exits with code 2 before anything is written; a run that fails while it runs
@@ -9,7 +10,7 @@ so an interrupted or failed run never leaves a partial file.
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Annotated, NoReturn
+from typing import TYPE_CHECKING, Annotated, NoReturn
 
 import numpy as np
 import typer
@@ -19,12 +20,18 @@ from microhands.errors import ScenarioError, SimulationError
 from microhands.interface import Controller
 from microhands.scenario import Scenario, load_scenario
 
+if TYPE_CHECKING:
+    from rich.progress import TaskID
+
+    from microhands.regions import Region
+    from microhands.result import SimulationResult
+
 BAD_INPUT = 2
 RUN_FAILED = 1
 
 app = typer.Typer(
     name="microhands",
-    help="Simulate optical micro-hands: validate and run scenario files.",
+    help="Simulate optical micro-hands: validate and run scenario files, reproduce the paper.",
     pretty_exceptions_enable=False,
     add_completion=False,
     no_args_is_help=True,
@@ -147,22 +154,98 @@ def plot(
     typer.echo(f"wrote {snapshots} and {overview}")
 
 
-def _region_shapes(result: object) -> list | None:
-    """Region shapes of the paper's controller in the result's own scenario, if it has one."""
-    from microhands.paper_controller import PaperController
-    from microhands.scenario import parse_scenario
+def _region_shapes(result: SimulationResult) -> list[Region] | None:
+    """Region shapes of the result's own scenario (:func:`.experiments.measures.region_shapes`)."""
+    from microhands.experiments.measures import region_shapes
 
-    text = str(getattr(result, "attrs", {}).get("scenario", ""))
-    if not text:
-        return None
-    try:
-        scenario = parse_scenario(text)
-        controller = scenario.make_controller(scenario.to_setup())
-    except ScenarioError:
-        return None
-    if not isinstance(controller, PaperController):
-        return None
-    return [region.shape for region in controller.initial_regions]
+    return region_shapes(result)
+
+
+def _reproduce_targets(experiment: str, out: Path, plant: str) -> list[str]:
+    """Check the arguments of ``reproduce`` and the packaged scenarios; the names to run."""
+    from microhands.experiments import EXPERIMENTS, load_experiment
+
+    names = list(EXPERIMENTS) if experiment == "all" else [experiment]
+    if experiment != "all" and experiment not in EXPERIMENTS:
+        _fail(f"unknown experiment {experiment!r}: choose {', '.join(EXPERIMENTS)} or all")
+    if plant not in ("contact", "rigid"):
+        _fail(f"--plant {plant}: choose contact or rigid")
+    if out.exists() and not out.is_dir():
+        _fail(f"--out {out}: exists and is not a folder")
+    if not out.exists() and not out.parent.is_dir():
+        _fail(f"--out {out}: parent folder {out.parent} does not exist")
+    for name in names:
+        try:
+            load_experiment(name, "rigid" if plant == "rigid" else "contact")
+        except ScenarioError as error:
+            _fail(str(error))
+    return names
+
+
+@app.command()
+def reproduce(
+    out: Annotated[
+        Path, typer.Option("--out", "-o", help="Folder for everything (created if missing).")
+    ],
+    experiment: Annotated[
+        str, typer.Argument(help="exp1, exp2, exp3 or all.", show_default=True)
+    ] = "all",
+    plant: Annotated[
+        str,
+        typer.Option(
+            help="contact: full physics with Brownian motion; rigid: the paper's "
+            "rigid-grasp model, noise-free, where V must never increase."
+        ),
+    ] = "contact",
+    animation: Annotated[
+        bool, typer.Option("--animation/--no-animation", help="Write a GIF of each run.")
+    ] = True,
+) -> None:
+    """Run the paper's experiments (Section 4): result files, figures, snapshots, animation,
+    report.md and summary.json with each claim of the paper measured, pass or fail.
+
+    Exits 0 when the runs finished, whether or not every claim passed (FAIL lines say which).
+    """
+    from rich.console import Console
+    from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+
+    from microhands.experiments import run_experiment, write_report
+    from microhands.experiments.runner import Plant, format_measured
+
+    names = _reproduce_targets(experiment, out, plant)
+    kind: Plant = "rigid" if plant == "rigid" else "contact"
+    out.mkdir(exist_ok=True)
+    outcomes = []
+    columns = (TextColumn("{task.description}"), BarColumn(), TimeElapsedColumn())
+    with Progress(*columns, console=Console(stderr=True), transient=True) as bar:
+        tasks = {name: bar.add_task(f"{name}: waiting", total=1.0) for name in names}
+        for name in names:
+            task = tasks[name]
+            bar.update(task, description=f"{name}: simulating")
+
+            def report(fraction: float, task: TaskID = task, name: str = name) -> None:
+                if fraction >= 1.0:
+                    bar.update(task, completed=1.0, description=f"{name}: drawing figures")
+                else:
+                    bar.update(task, completed=fraction)
+
+            try:
+                outcome = run_experiment(name, out, kind, animation=animation, on_progress=report)
+            except SimulationError as error:
+                _fail(f"{name}: simulation failed: {error}", RUN_FAILED)
+            passed = sum(c.passed for c in outcome.claims)
+            done = f"{name}: done, {passed}/{len(outcome.claims)} claims pass"
+            bar.update(task, completed=1.0, description=done)
+            outcomes.append(outcome)
+    report_file, summary_file = write_report(outcomes, out)
+    for outcome in outcomes:
+        typer.echo(f"{outcome.stem} ({outcome.wall_time_s:.1f} s)")
+        for c in outcome.claims:
+            verdict = "PASS" if c.passed else "FAIL"
+            typer.echo(f"  {verdict}  {c.name}: {format_measured(c)} (needs {c.threshold})")
+    total = sum(len(o.claims) for o in outcomes)
+    passed = sum(c.passed for o in outcomes for c in o.claims)
+    typer.echo(f"{passed} of {total} claims pass; wrote {report_file} and {summary_file}")
 
 
 @app.command("check-physics")
