@@ -370,9 +370,9 @@ def test_experiment1_claims_flip_with_their_thresholds() -> None:
     assert not _claim(experiment1_claims(result, exp1), "objects inside the region").passed
     error[(TIME > 20.0) & (TIME < 22.0)] = 1.0  # out again for 2 of 8 s
     assert not _claim(experiment1_claims(result, exp1), "objects stay inside").passed
-    # fingertips 3.21 µm apart: within 0.05 µm of r = 3.25 µm, 3.19 µm is not
-    assert _claim(experiment1_claims(fabricate(3.21 - 8.0 + 13.1), exp1), "fingertips").passed
-    assert not _claim(experiment1_claims(fabricate(3.19 - 8.0 + 13.1), exp1), "fingertips").passed
+    # fingertips 3.16 µm apart: within 0.1 µm of r = 3.25 µm, 3.14 µm is not
+    assert _claim(experiment1_claims(fabricate(3.16 - 8.0 + 13.1), exp1), "fingertips").passed
+    assert not _claim(experiment1_claims(fabricate(3.14 - 8.0 + 13.1), exp1), "fingertips").passed
     result.series["z_desired"][:] = 0.03  # ‖z − z_d‖ = 0.042 µm
     result.series["z_desired"][TIME < 10.0] = 3.0  # large errors before 10 s do not count
     assert _claim(experiment1_claims(result, exp1), "stage tracking").passed

@@ -46,8 +46,9 @@ of a µm wide around it; 0.5 µm is 5 % of the paper's R and about 7 camera pixe
 INSIDE_FRACTION = 0.95
 """Smallest fraction of frames, after all objects first are inside, with all still inside
 (Brownian motion can nudge an object that hovers at the boundary briefly out)."""
-DISTANCE_TOLERANCE_UM = 0.05
-"""Tolerance on the collision distance r between fingertips of different hands (µm)."""
+DISTANCE_TOLERANCE_UM = 0.1
+"""Tolerance on the collision distance r between fingertips of different hands (µm): the
+avoidance is a potential, not a hard wall, and beads jitter by ≈ 0.01–0.05 µm in their traps."""
 STAGE_TOLERANCE_UM = 0.05
 """Stage tracking / regulation tolerance (µm), the paper's 'error → 0' made a number."""
 GRASP_DRIFT_UM = 1.0

@@ -20,6 +20,7 @@ import numpy as np
 from microhands.errors import ScenarioError
 from microhands.experiments import measures as m
 from microhands.experiments.measures import Claim, check
+from microhands.regions import Circle, Region
 from microhands.result import SimulationResult
 
 
@@ -53,6 +54,9 @@ class Experiment:
         The hand that holds both objects after the merge.
     touching_objects
         The two objects brought into contact.
+    paper_region
+        The paper's region shape, if the scenario's controller aims at a different one (exp1
+        aims 0.5 µm inside R); claims of being inside are then checked strictly against it.
     inside_by_s, touch_by_s, tracking_after_s, stage_goal_by_s
         Deadlines of the claims (s).
     stage_start_um, stage_goal_um
@@ -73,6 +77,7 @@ class Experiment:
     released_fingertips: tuple[int, ...] = ()
     merged_hand: int | None = None
     touching_objects: tuple[int, int] = (0, 1)
+    paper_region: Region | None = None
     inside_by_s: float = 17.0
     touch_by_s: float = 10.0
     tracking_after_s: float = 10.0
@@ -123,17 +128,23 @@ def _escape_claim(result: SimulationResult, paper_says: str) -> Claim:
 
 def _entry_claims(
     inside: np.ndarray, result: SimulationResult, what: tuple[str, str, str, str], by_s: float,
-    fraction: float,
+    fraction: float, *, from_deadline: bool = False,
 ) -> list[Claim]:  # fmt: skip
-    """'<what> by <by_s>' (first frame where ``inside``) and 'stays so' (fraction afterwards)."""
+    """'<what> by <by_s>' (first frame where ``inside``) and 'stays so': the fraction of frames
+    with ``inside`` after the first such frame, or from ``by_s`` on with ``from_deadline`` (the
+    paper's 'inside by t and afterwards')."""
     name, paper, stay_name, rule = what
     first = m.first_time(result, inside)
-    after = m.fraction_after(inside, int(np.argmax(inside))) if inside.any() else 0.0
+    start = (
+        int(np.searchsorted(result.time, by_s - 1e-9)) if from_deadline else int(np.argmax(inside))
+    )
+    after = m.fraction_after(inside, start) if inside.any() and start < len(inside) else 0.0
+    since = f"from {by_s:g} s on" if from_deadline else "after that"
     return [
         check(f"{name} by {by_s:g} s", paper, first if np.isfinite(first) else "never", "≤", by_s,
               "s", note=f"first frame with {rule}"),
         check(stay_name, "and afterwards", after, "≥", fraction, "",
-              note=f"fraction of frames after that with {rule}"),
+              note=f"fraction of frames {since} with {rule}"),
     ]  # fmt: skip
 
 
@@ -164,14 +175,22 @@ def experiment1_claims(result: SimulationResult, experiment: Experiment) -> list
     """Claims of experiment 1: region reached and kept, hands apart, stage tracking, no escape,
     hands turned by themselves."""
     shapes = m.region_shapes(result)
-    if shapes:
+    fraction = m.INSIDE_FRACTION
+    if experiment.paper_region is not None and "region_reference" in result.telemetry:
+        # the paper's own region, strictly: inside it, at every frame after the first
+        inside = np.all(m.region_excess_um(result, [experiment.paper_region]) <= 0.0, axis=1)
+        rule = "every object strictly inside the paper's region, at every frame afterwards"
+        fraction = 1.0
+    elif shapes:
         inside = np.all(m.region_excess_um(result, shapes) <= m.INSIDE_TOLERANCE_UM, axis=1)
         rule = f"every object within {m.INSIDE_TOLERANCE_UM:g} µm of its region"
     else:
         inside = np.all(result["region_error"] == 0.0, axis=1)
         rule = "every hand's region error = 0"
     what = ("objects inside the region", "all inside by t ≈ 17 s", "objects stay inside", rule)
-    claims = _entry_claims(inside, result, what, experiment.inside_by_s, m.INSIDE_FRACTION)
+    claims = _entry_claims(
+        inside, result, what, experiment.inside_by_s, fraction, from_deadline=fraction == 1.0
+    )
     r = float(m.scenario_data(result).get("controller", {}).get("collision_distance_um", np.nan))
     closest = float(m.inter_hand_distance_um(result).min())
     claims.append(
@@ -274,6 +293,7 @@ EXPERIMENTS: dict[str, Experiment] = {
         figures="Fig. 12, 13",
         snapshot_times_s=(0.0, 3.0, 5.0, 17.0),
         claims=experiment1_claims,
+        paper_region=Circle(radius_um=10.5),  # the scenario's controller aims at 10.0 µm
     ),
     "exp2": Experiment(
         name="exp2",
