@@ -1,0 +1,87 @@
+"""Issue 4 acceptance: the paper's three experiments, measured from their result files.
+
+Each experiment runs once (module fixture) as `microhands reproduce` runs it, without the GIF;
+every claim of the paper is a measured :class:`~microhands.experiments.Claim` (thresholds in
+:mod:`microhands.experiments.measures`, choices in docs/experiments.md).
+"""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from microhands.experiments import run_experiment, write_report
+from microhands.result import load_result
+
+
+@pytest.fixture(scope="module")
+def contact_runs(tmp_path_factory):
+    out = tmp_path_factory.mktemp("reproduce")
+    outcomes = {
+        name: run_experiment(name, out, "contact", progress=False, animation=False)
+        for name in ("exp1", "exp2", "exp3")
+    }
+    return out, outcomes
+
+
+@pytest.fixture(scope="module")
+def rigid_runs(tmp_path_factory):
+    out = tmp_path_factory.mktemp("reproduce_rigid")
+    return {
+        name: run_experiment(name, out, "rigid", progress=False, animation=False)
+        for name in ("exp1", "exp2", "exp3")
+    }
+
+
+def _claims(outcome) -> dict:
+    return {c.name: c for c in outcome.claims}
+
+
+@pytest.mark.parametrize("name", ["exp1", "exp2", "exp3"])
+def test_every_claim_of_the_paper_holds_in_the_contact_plant(contact_runs, name) -> None:
+    _, outcomes = contact_runs
+    failed = [f"{c.name}: {c.measured} (needs {c.threshold})" for c in outcomes[name].claims
+              if not c.passed]  # fmt: skip
+    assert not failed, failed
+
+
+def test_experiment_1_claims(contact_runs) -> None:
+    claims = _claims(contact_runs[1]["exp1"])
+    assert claims["objects inside the region by 17 s"].measured <= 17.0
+    assert claims["objects stay inside"].measured == 1.0  # every frame from 17 s on
+    assert claims["fingertips of different hands ≥ r apart"].passed
+    assert claims["stage tracking error after 10 s"].measured < 0.05
+    assert claims["no bead escaped"].measured == 0
+    assert claims["hands turned by themselves"].measured > 0.5
+
+
+def test_experiment_2_and_3_claims(contact_runs) -> None:
+    two, three = _claims(contact_runs[1]["exp2"]), _claims(contact_runs[1]["exp3"])
+    assert two["objects touch by 10 s"].measured <= 10.0
+    assert two["objects stay in touch"].measured >= 0.9
+    assert three["objects touch by 12 s"].measured <= 12.0
+    assert three["stage reaches zd by 25 s"].measured <= 0.05
+    assert three["merged pair rotated as commanded"].passed
+    assert three["blocking fingertips leave the contact points"].passed
+
+
+def test_result_files_and_report(contact_runs) -> None:
+    out, outcomes = contact_runs
+    report, summary = write_report(list(outcomes.values()), out)
+    data = json.loads(summary.read_text())
+    assert {e["name"] for e in data["experiments"]} == {"exp1", "exp2", "exp3"}
+    assert all(e["claims_passed"] == e["claims_total"] for e in data["experiments"])
+    text = report.read_text()
+    assert "exp3" in text and "| pass |" in text and "FAIL" not in text
+    for outcome in outcomes.values():
+        result = load_result(outcome.files["result"])
+        assert "region_error" in result.telemetry and len(result.time) > 0
+        for kind in ("region_errors", "stage", "snapshots"):
+            assert outcome.files[kind].stat().st_size > 10_000
+
+
+@pytest.mark.parametrize("name", ["exp1", "exp2", "exp3"])
+def test_lyapunov_never_increases_in_the_rigid_plant(rigid_runs, name) -> None:
+    claim = _claims(rigid_runs[name])["V non-increasing"]
+    assert claim.passed, claim
