@@ -295,3 +295,18 @@ def test_formation_scaling_opens_a_hand() -> None:
     pair = np.linalg.norm(y[:, :, None] - y[:, None, :], axis=-1)
     ratio = pair[-1][np.triu_indices(4, 1)] / pair[0][np.triu_indices(4, 1)]
     np.testing.assert_allclose(ratio, 1.3, rtol=0.03)
+
+
+def test_a_reused_controller_starts_afresh() -> None:
+    """reset() restores every state, the stage estimate included: two runs agree bit for bit."""
+    layout = _hands([(30.0, 24.0), (50.0, 36.0)])
+    rig = RigSpec(brownian=False, fov_um=BIG_FOV)
+    setup = SimulationSetup(
+        rig=rig, layout=layout, timing=TimingSpec(duration_s=1.0), plant="rigid"
+    )
+    config = PaperControllerConfig(nominal_omega_per_s=tuple(map(tuple, true_omega_per_s(setup))))
+    trajectory = CircleTrajectory(centre_um=(0.0, 0.0), radius_um=3.0, angular_rate_rad_s=0.4)
+    controller = PaperController(config, [_circle((40.0, 30.0), 10.5, 1e-4)], trajectory)
+    first, second = simulate(setup, controller), simulate(setup, controller)
+    for name in ("q", "u", "theta_hat_z", "phi_hat"):
+        np.testing.assert_array_equal(first[name], second[name], err_msg=name)

@@ -195,6 +195,7 @@ class PaperController:
     ) -> None:
         self.config = config
         self._regions_in = tuple(regions)
+        self._initial_trajectory = stage_trajectory
         self.stage = StageController(gains=config.stage, trajectory=stage_trajectory)
 
     # -- set-up ------------------------------------------------------------------------------
@@ -222,6 +223,7 @@ class PaperController:
         self._pair_scaling = np.broadcast_to(np.eye(2), (len(self._pairs), 2, 2)).copy()
         self._released = np.zeros(len(self._tips), dtype=bool)
         self._release_centroid = np.zeros((n_hands, 2))
+        self.stage = StageController(gains=cfg.stage, trajectory=self._initial_trajectory)
         centroid = self._centroids(y)
         self._reference_offsets = y - centroid[self._tip_hand]
         self._rotation_target = np.full(n_hands, np.nan)
@@ -271,7 +273,9 @@ class PaperController:
         for tip in fingertips:
             self._released[index[int(tip)]] = True
         y = measurement.fingertip_position_um[self._tips]
-        self._release_centroid = self._centroids(y, ~self._released)
+        hands = np.unique(self._tip_hand[[index[int(t)] for t in fingertips]])
+        # only the hands that release now restart their schedule
+        self._release_centroid[hands] = self._centroids(y, ~self._released)[hands]
 
     def merge_hands(self, keep: int, other: int, measurement: Measurement) -> None:
         """Make hands ``keep`` and ``other`` one hand holding both objects as one.
