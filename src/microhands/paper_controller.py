@@ -360,11 +360,14 @@ class PaperController:
         s_inv = 1.0 / scaling
 
         # formation keeping (16)-(18) with repositioning (19)-(25)
-        distances = release_distances(
-            y, self._pairs, np.einsum("pij,pj->pi", self._pair_scaling, self._offsets0),
-            self._released, self._release_centroid, hand,
-            cfg.release_speed_ratio,
-        )  # fmt: skip
+        offsets = np.einsum("pij,pj->pi", self._pair_scaling, self._offsets0)  # S_ij Δy_ij0
+        if self._released.any():
+            distances = release_distances(
+                y, self._pairs, offsets, self._released, self._release_centroid, hand,
+                cfg.release_speed_ratio,
+            )  # fmt: skip
+        else:  # nothing released: the desired distances are those of (16)
+            distances = np.sqrt((offsets**2).sum(axis=1))
         formation = formation_terms(y, self._pairs, distances, cfg.formation_strength, cfg.chi)
 
         # collision avoidance (26)-(30) with the adaptive rotation of (55)
