@@ -1,0 +1,188 @@
+"""Reading scenario YAML: the loader, the one-line error messages, :func:`parse_scenario`.
+
+YAML is read as YAML 1.2 reads numbers (``1e-5`` is a float, not a string) and a key repeated
+within one mapping is an error. The first pydantic validation error becomes one line
+``<source>: <dotted.path>: <message> (got <value>)`` of a
+:class:`~microhands.errors.ScenarioError`.
+"""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+from typing import Any
+
+import yaml
+from pydantic import ValidationError
+from pydantic_core import ErrorDetails
+
+from microhands.errors import ScenarioError
+from microhands.scenario._base import _NO_VALUE, _FieldError, _show
+from microhands.scenario.document import Scenario
+
+
+class _Loader(yaml.SafeLoader):
+    """Safe YAML loader that reads ``1e-5`` as a float and rejects repeated keys."""
+
+    def construct_mapping(self, node: yaml.MappingNode, deep: bool = False) -> dict[Any, Any]:
+        seen: set[Any] = set()
+        for key_node, _ in node.value:
+            key = self.construct_object(key_node, deep=True)
+            if isinstance(key, str) and key in seen:
+                raise yaml.constructor.ConstructorError(
+                    None, None, f"duplicate key {key!r}", key_node.start_mark
+                )
+            if isinstance(key, str):
+                seen.add(key)
+        return super().construct_mapping(node, deep=deep)
+
+
+_Loader.add_implicit_resolver(
+    "tag:yaml.org,2002:float",
+    re.compile(r"^[-+]?(?:[0-9][0-9_]*(?:\.[0-9_]*)?|\.[0-9_]+)[eE][-+]?[0-9]+$"),
+    list("-+0123456789."),
+)
+
+_MESSAGES = {
+    "extra_forbidden": "unknown key",
+    "missing": "required key is missing",
+    "greater_than": "must be > {gt}",
+    "greater_than_equal": "must be >= {ge}",
+    "finite_number": "must be finite",
+    "float_type": "must be a number",
+    "int_type": "must be an integer",
+    "bool_type": "must be true or false",
+    "string_type": "must be a string",
+    "string_too_short": "must not be empty",
+    "list_type": "must be a list",
+    "model_type": "must be a mapping",
+    "too_short": "must have at least {min_length} item(s)",
+    "literal_error": "must be {expected}",
+    "union_tag_invalid": "unknown kind, expected one of {expected_tags}",
+    "union_tag_not_found": "required key is missing",
+}
+_VALUELESS = frozenset({"extra_forbidden", "missing", "union_tag_not_found"})
+
+
+def _plain(value: Any) -> Any:
+    """``0.0`` → ``0`` in messages such as ``must be > 0``."""
+    return int(value) if isinstance(value, float) and value.is_integer() else value
+
+
+def _file_path(loc: tuple[int | str, ...], data: Any) -> list[str]:
+    """Pydantic's error location as keys of the file: the tags of ``kind`` unions left out.
+
+    A discriminated union (controller, region shape, scaling, stage trajectory) puts its tag
+    into the location (``controller.paper.k_q``); the tag is recognised as the ``kind`` of the
+    mapping at that point of the file's data.
+    """
+    path: list[str] = []
+    node = data
+    for part in loc:
+        if isinstance(node, dict) and node.get("kind") == part:
+            continue  # the union's tag, not a key of the file
+        if isinstance(node, dict) and part in node:
+            node = node[part]
+        elif isinstance(node, list) and isinstance(part, int) and 0 <= part < len(node):
+            node = node[part]
+        else:
+            node = None
+        path.append(str(part))
+    return path
+
+
+def _describe(error: ErrorDetails, data: Any) -> str:
+    """``<dotted.path>: <message> (got <value>)`` for one pydantic error on ``data``."""
+    loc = _file_path(error["loc"], data)
+    kind, ctx, value = error["type"], error.get("ctx", {}), error["input"]
+    cause = ctx.get("error")
+    if isinstance(cause, _FieldError):
+        loc += cause.path.split(".") if cause.path else []
+        message, value = cause.message, cause.value
+    elif kind == "value_error":
+        message = str(cause)
+    elif kind in _MESSAGES:
+        message = _MESSAGES[kind].format(**{k: _plain(v) for k, v in ctx.items()})
+    else:
+        message = error["msg"]
+    if kind.startswith("union_tag"):
+        loc.append("kind")
+        value = ctx.get("tag")
+    got = "" if kind in _VALUELESS or value is _NO_VALUE else f" (got {_show(value)})"
+    return f"{'.'.join(loc) or '<top level>'}: {message}{got}"
+
+
+def parse_scenario(text: str, *, source: str = "<string>") -> Scenario:
+    """Parse and validate scenario YAML.
+
+    Parameters
+    ----------
+    text
+        The YAML text.
+    source
+        Name used at the start of error messages (the file name).
+
+    Returns
+    -------
+    Scenario
+        The validated scenario.
+
+    Raises
+    ------
+    ScenarioError
+        One line naming the field and the value, for YAML that is not valid, not a mapping, or
+        that fails validation (the first failure is reported, with the count of the others).
+    """
+    try:
+        data = yaml.load(text, Loader=_Loader)
+    except yaml.MarkedYAMLError as error:
+        mark = error.problem_mark
+        where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
+        raise ScenarioError(f"{source}: not valid YAML: {error.problem}{where}") from None
+    except yaml.YAMLError as error:
+        raise ScenarioError(f"{source}: not valid YAML: {' '.join(str(error).split())}") from None
+    if data is None:
+        raise ScenarioError(f"{source}: empty file, not a scenario")
+    if not isinstance(data, dict):
+        raise ScenarioError(
+            f"{source}: not a scenario: expected a mapping of sections (got {_show(data)})"
+        )
+    try:
+        return Scenario.model_validate(data)
+    except ValidationError as error:
+        errors = error.errors()
+        more = f" [and {len(errors) - 1} more error(s)]" if len(errors) > 1 else ""
+        line = " ".join(_describe(errors[0], data).split())
+        raise ScenarioError(f"{source}: {line}{more}") from None
+
+
+def load_scenario(path: str | Path) -> Scenario:
+    """Read and validate a scenario file.
+
+    Parameters
+    ----------
+    path
+        The YAML file.
+
+    Returns
+    -------
+    Scenario
+        The validated scenario.
+
+    Raises
+    ------
+    ScenarioError
+        If the file cannot be read or is not a valid scenario (see :func:`parse_scenario`).
+    """
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise ScenarioError(f"{path}: no such file") from None
+    except IsADirectoryError:
+        raise ScenarioError(f"{path}: is a directory, not a scenario file") from None
+    except UnicodeDecodeError:
+        raise ScenarioError(f"{path}: not a YAML file (not UTF-8 text)") from None
+    except OSError as error:
+        raise ScenarioError(f"{path}: cannot read ({error.strerror})") from None
+    return parse_scenario(text, source=str(path))
