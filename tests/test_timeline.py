@@ -371,6 +371,7 @@ def test_scenario_without_timeline_builds_the_plain_controller() -> None:
          "timeline.0.start: needs exactly one condition of"),
         ("gap_um: 0.1", "gap: 0.1", "timeline.1.start.objects_in_contact.gap: unknown key"),
         ("at_time_s: 0}", "at_time_s: -1}", "timeline.0.start.at_time_s: must be >= 0 (got -1)"),
+        ("at_time_s: 0}", "at_time_s: null}", "timeline.0.start.at_time_s: needs a value, not null"),
         ("factor: 1.1", "factor: 0", "scale_formation.factor: must be > 0 (got 0)"),
         ("kind: hold, position", "kind: hover, position",
          "timeline.2.actions.0.set_stage_trajectory.kind: unknown kind"),

@@ -73,6 +73,9 @@ class _OneKeySection(_Section):
         if len(data) != 1:
             given = f" (got {', '.join(map(str, data))})" if data else ""
             raise _FieldError("", f"needs exactly one {cls.what} of: {known}{given}")
+        key, value = next(iter(data.items()))
+        if value is None:
+            raise _FieldError(str(key), f"needs a value, not null (the {cls.what}'s settings)")
         return data
 
     @model_serializer(mode="wrap")
