@@ -1,5 +1,6 @@
 """The ``microhands`` command line: ``validate``, ``run`` and ``plot`` scenario files,
-``reproduce`` the paper's experiments, ``check-physics``.
+``reproduce`` the paper's experiments, ``check-physics``, ``detect`` beads and objects in a TIFF
+stack.
 
 Bad input of any kind (see :mod:`microhands.scenario`) prints one line ``error: <message>`` to
 stderr and exits with code 2 before anything is written; a run that fails while it runs
@@ -264,6 +265,88 @@ def check_physics() -> None:
         checks = all_checks()
     for check in checks:
         typer.echo(format_check(check))
+
+
+def _pixel_size(text: str | None, from_file: tuple[float, float] | None) -> tuple[float, float]:
+    """``--pixel-size-um`` (``S`` or ``SX,SY``), else the file's calibration, else the rig's."""
+    from microhands.detection import DEFAULT_PIXEL_SIZE_UM
+
+    if text is None:
+        return from_file or DEFAULT_PIXEL_SIZE_UM
+    try:
+        values = [float(v) for v in text.split(",")]
+    except ValueError:
+        _fail(f"--pixel-size-um {text}: expected a number or two separated by a comma")
+    if len(values) not in (1, 2) or not all(np.isfinite(values)) or min(values) <= 0:
+        _fail(f"--pixel-size-um {text}: expected one or two positive numbers")
+    return (values[0], values[-1])
+
+
+@app.command()
+def detect(
+    stack: Annotated[Path, typer.Argument(help="TIFF stack (T, ny, nx).", show_default=False)],
+    out: Annotated[
+        Path,
+        typer.Option("--out", "-o", help="Tracks file: .csv (one row per body and frame) or .nc."),
+    ],
+    pixel_size_um: Annotated[
+        str | None,
+        typer.Option(help="Pixel size S or SX,SY in µm (default: the file's, else 47.95/640)."),
+    ] = None,
+    bead_radius_um: Annotated[float, typer.Option(help="Bead radius in µm.")] = 2.5,
+    frame_rate_Hz: Annotated[
+        float | None, typer.Option(help="Frames per second (default: the file's, else 210).")
+    ] = None,
+    max_missed_frames: Annotated[
+        int, typer.Option(help="Frames without a detection after which an identity is lost.")
+    ] = 10,
+) -> None:
+    """Detect and track beads and objects in a TIFF stack; write their tracks.
+
+    Identities come from the first frame (objects by x; each bead joins the object it touches).
+    Positions are in the FOV frame (µm, origin at the image corner); flags say when a body was
+    missed (position predicted) or its identity lost.
+    """
+    from microhands.camera_loop import track_stack, write_tracks
+    from microhands.detection import DetectorSpec
+    from microhands.tiff_stack import read_tiff_stack
+    from microhands.tracking import TrackerSpec
+
+    if out.suffix not in (".csv", ".nc"):
+        _fail(f"--out {out}: expected a .csv or .nc file name")
+    if out.is_dir() or not out.parent.is_dir():
+        _fail(f"--out {out}: is a directory or its folder does not exist")
+    if not (np.isfinite(bead_radius_um) and bead_radius_um > 0):
+        _fail(f"--bead-radius-um: must be > 0 (got {bead_radius_um})")
+    if frame_rate_Hz is not None and not (np.isfinite(frame_rate_Hz) and frame_rate_Hz > 0):
+        _fail(f"--frame-rate-Hz: must be > 0 (got {frame_rate_Hz})")
+    if max_missed_frames < 0:
+        _fail(f"--max-missed-frames: must be >= 0 (got {max_missed_frames})")
+    try:
+        data = read_tiff_stack(stack)
+    except (FileNotFoundError, ValueError) as error:
+        _fail(str(error))
+    if data.frames.dtype.kind not in "uif":
+        _fail(f"{stack}: frames of type {data.frames.dtype} are not grey images")
+    interval = 1 / frame_rate_Hz if frame_rate_Hz else (data.frame_interval_s or 1 / 210)
+    detector = DetectorSpec(
+        pixel_size_um=_pixel_size(pixel_size_um, data.pixel_size_um), bead_radius_um=bead_radius_um
+    )
+    tracks, tracker = track_stack(
+        data.frames,
+        detector=detector,
+        tracker=TrackerSpec(max_missed_frames=max_missed_frames),
+        frame_interval_s=interval,
+    )
+    try:
+        write_tracks(out, tracks, tracker.fingertip_hand)
+    except OSError as error:
+        _fail(f"cannot write {out}: {error.strerror or error}", RUN_FAILED)
+    lost = sum(e.kind == "identity_lost" for e in tracker.events)
+    typer.echo(
+        f"wrote {out} ({len(tracks)} frames, {tracker.n_fingertips} fingertips, "
+        f"{tracker.n_objects} objects, {lost} identities lost)"
+    )
 
 
 if __name__ == "__main__":  # pragma: no cover - `python -m microhands.cli`
