@@ -6,6 +6,7 @@ import math
 from dataclasses import dataclass, field
 from typing import Literal
 
+from microhands.camera import CameraSpec
 from microhands.layout import Layout
 from microhands.parameters import RigSpec
 
@@ -80,6 +81,25 @@ class TimingSpec:
 
 
 @dataclass(frozen=True, kw_only=True, slots=True)
+class CameraFeedbackSpec:
+    """Feed the controller from the synthetic camera, detection and tracking.
+
+    Parameters
+    ----------
+    camera
+        The synthetic camera (its FOV is the rig's; its ``latency_frames`` delays measurements).
+    drop_probability
+        Probability that a frame is lost (the tracker predicts through it).
+    miss_probability
+        Probability that any one bead detection is missing from a frame.
+    """
+
+    camera: CameraSpec = field(default_factory=CameraSpec)
+    drop_probability: float = 0.0
+    miss_probability: float = 0.0
+
+
+@dataclass(frozen=True, kw_only=True, slots=True)
 class MeasurementSpec:
     """How the rig measures positions (a pluggable model; see :mod:`microhands.measurement`).
 
@@ -91,11 +111,15 @@ class MeasurementSpec:
         Standard deviation of the noise on measured object angles.
     latency_frames
         The controller receives the measurement this many frames late.
+    camera
+        If given, positions come from the camera pipeline instead (the three fields above are
+        then unused): :class:`microhands.camera_loop.CameraMeasurement`.
     """
 
     position_noise_um: float = 0.0
     angle_noise_rad: float = 0.0
     latency_frames: int = 0
+    camera: CameraFeedbackSpec | None = None
 
 
 @dataclass(frozen=True, kw_only=True, slots=True)

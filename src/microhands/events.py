@@ -13,6 +13,8 @@ EventKind = Literal[
     "stage_limit",
     "trap_outside_fov",
     "contact_unresolved",
+    "detection_missed",
+    "identity_lost",
 ]
 
 EVENT_KINDS: tuple[str, ...] = EventKind.__args__  # type: ignore[attr-defined]

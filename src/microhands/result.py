@@ -36,6 +36,10 @@ _SERIES: dict[str, tuple[tuple[str, ...], str, str]] = {
     "object_contact_force": (("object", "axis"), "pN", "mean contact force on objects"),
     "object_contact_torque": (("object",), "pN um", "mean contact torque on objects"),
     "max_overlap": ((), "um", "largest interpenetration left by the contact solver"),
+    "y_measured": (("fingertip", "axis"), "um", "fingertip centres as the controller saw them"),
+    "x_measured": (("object", "axis"), "um", "object centres as the controller saw them"),
+    "theta_measured": (("object",), "rad", "object orientations as the controller saw them"),
+    "z_measured": (("axis",), "um", "stage position as the controller saw it"),
 }
 
 

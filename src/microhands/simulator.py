@@ -7,6 +7,7 @@ integrates ``n_substeps`` physics substeps to ``t_{n+1}``.
 
 from __future__ import annotations
 
+import dataclasses
 from importlib.metadata import PackageNotFoundError, version
 
 import numpy as np
@@ -16,6 +17,7 @@ from rich.progress import Progress
 from microhands.config import SimulationSetup
 from microhands.contact_plant import ContactPlant
 from microhands.errors import SimulationError
+from microhands.events import Event
 from microhands.interface import AdaptiveController, Command, Controller, RigDescription
 from microhands.lyapunov import lyapunov_parts
 from microhands.measurement import GaussianDelayedMeasurement, MeasurementModel
@@ -39,6 +41,26 @@ def make_plant(setup: SimulationSetup, rng: np.random.Generator) -> Plant:
     if setup.plant == "rigid":
         return RigidGraspPlant(setup, rng)
     return ContactPlant(setup, rng)
+
+
+def make_measurement(setup: SimulationSetup, rng: np.random.Generator) -> MeasurementModel:
+    """The measurement model ``setup.measurement`` describes: Gaussian noise and latency, or the
+    camera pipeline (synthetic camera, detection, tracking)."""
+    feedback = setup.measurement.camera
+    if feedback is None:
+        return GaussianDelayedMeasurement(setup.measurement, rng)
+    from microhands.camera_loop import CameraMeasurement
+
+    layout = setup.layout
+    return CameraMeasurement(
+        dataclasses.replace(feedback.camera, fov_um=setup.rig.fov_um),
+        bead_radius_um=setup.rig.bead.radius_um,
+        object_semi_axes_um=np.array([o.semi_axes_um for o in layout.objects]).reshape(-1, 2),
+        fingertip_hand=layout.fingertip_hand,
+        rng=rng,
+        drop_probability=feedback.drop_probability,
+        miss_probability=feedback.miss_probability,
+    )
 
 
 def _check_command(command: Command, n_fingertips: int, time_s: float) -> None:
@@ -136,7 +158,7 @@ def simulate(
     """
     plant_rng, measurement_rng = np.random.default_rng(setup.seed).spawn(2)
     plant = make_plant(setup, plant_rng)
-    sensor = measurement_model or GaussianDelayedMeasurement(setup.measurement, measurement_rng)
+    sensor = measurement_model or make_measurement(setup, measurement_rng)
     layout, timing = setup.layout, setup.timing
     n_tips = len(layout.fingertips)
     rig = RigDescription(
@@ -161,6 +183,10 @@ def simulate(
             command = controller.step(measurement)
             _check_command(command, n_tips, time_s)
             state = {
+                "y_measured": measurement.fingertip_position_um,
+                "x_measured": measurement.object_position_um,
+                "theta_measured": measurement.object_angle_rad,
+                "z_measured": measurement.stage_position_um,
                 "z": truth.stage_position_um,
                 "z_velocity": truth.stage_velocity_um_s,
                 "y": truth.fingertip_position_um,
@@ -173,6 +199,11 @@ def simulate(
             recorder.record(frame, time_s, state, command, report)
             if progress and frame % 50 == 0:
                 bar.update(task, completed=frame)
+    events.extend(
+        Event(time_s=e.time_s, kind=e.kind, body=e.body, value=float(e.value))  # type: ignore[arg-type]
+        for e in getattr(sensor, "events", [])
+    )
+    events.sort(key=lambda e: e.time_s)
     attrs: dict[str, str | int | float] = {
         "title": "microhands simulation result",
         "microhands_version": package_version(),

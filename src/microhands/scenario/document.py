@@ -18,7 +18,7 @@ import yaml
 from pydantic import Field, model_validator
 
 from microhands import geometry
-from microhands.config import MeasurementSpec, PlantKind, SimulationSetup, TimingSpec
+from microhands.config import PlantKind, SimulationSetup, TimingSpec
 from microhands.errors import ScenarioError
 from microhands.interface import Controller
 from microhands.layout import FingertipSpec, HandSpec, Layout
@@ -159,7 +159,7 @@ class Scenario(_Section):
             rig=rig,
             layout=layout,
             timing=TimingSpec(**self.timing.model_dump()),
-            measurement=MeasurementSpec(**self.measurement.model_dump()),
+            measurement=self.measurement.build(),
             plant=self.plant,
             seed=self.seed,
         )

@@ -8,11 +8,12 @@ Each field defaults to the value of the matching dataclass in :mod:`microhands.p
 
 from __future__ import annotations
 
-from typing import Annotated
+from typing import Annotated, Literal
 
 from pydantic import AfterValidator, Field, model_validator
 
-from microhands.config import MeasurementSpec, TimingSpec
+from microhands.camera import CameraSpec
+from microhands.config import CameraFeedbackSpec, MeasurementSpec, TimingSpec
 from microhands.parameters import (
     BeadSpec,
     Medium,
@@ -185,12 +186,56 @@ class TimingSection(_Section):
         return self
 
 
+Probability = Annotated[float, Field(ge=0, lt=1)]
+PixelCounts = Annotated[list[Annotated[int, Field(ge=16)]], Field(min_length=2, max_length=2)]
+
+
+class CameraSection(_Section):
+    """Camera feedback, :class:`~microhands.config.CameraFeedbackSpec`: the synthetic camera's
+    main settings (:class:`~microhands.camera.CameraSpec` for the others) and the frame-drop and
+    missed-detection probabilities. The camera's FOV is the rig's."""
+
+    resolution_px: Annotated[
+        list[Annotated[int, Field(ge=16)]], Field(min_length=2, max_length=2)
+    ] = _default(CameraSpec, "resolution_px")
+    bit_depth: Literal[8, 12] = _default(CameraSpec, "bit_depth")
+    exposure_s: Positive = _default(CameraSpec, "exposure_s")
+    latency_frames: Annotated[int, Field(ge=0)] = _default(CameraSpec, "latency_frames")
+    read_noise_electrons: NonNegative = _default(CameraSpec, "read_noise_electrons")
+    illumination_nonuniformity: Annotated[float, Field(ge=0, lt=1)] = _default(
+        CameraSpec, "illumination_nonuniformity"
+    )
+    defocus_um: NonNegative = _default(CameraSpec, "defocus_um")
+    drop_probability: Probability = _default(CameraFeedbackSpec, "drop_probability")
+    miss_probability: Probability = _default(CameraFeedbackSpec, "miss_probability")
+
+    def build(self) -> CameraFeedbackSpec:
+        """The camera feedback settings."""
+        data = self.model_dump()
+        drop, miss = data.pop("drop_probability"), data.pop("miss_probability")
+        data["resolution_px"] = tuple(data["resolution_px"])
+        return CameraFeedbackSpec(
+            camera=CameraSpec(**data), drop_probability=drop, miss_probability=miss
+        )
+
+
 class MeasurementSection(_Section):
-    """Measurement model, :class:`~microhands.config.MeasurementSpec`."""
+    """Measurement model, :class:`~microhands.config.MeasurementSpec`: Gaussian noise and
+    latency, or, with ``camera``, the camera pipeline."""
 
     position_noise_um: NonNegative = _default(MeasurementSpec, "position_noise_um")
     angle_noise_rad: NonNegative = _default(MeasurementSpec, "angle_noise_rad")
     latency_frames: Annotated[int, Field(ge=0)] = _default(MeasurementSpec, "latency_frames")
+    camera: CameraSection | None = None
+
+    def build(self) -> MeasurementSpec:
+        """The measurement spec."""
+        return MeasurementSpec(
+            position_noise_um=self.position_noise_um,
+            angle_noise_rad=self.angle_noise_rad,
+            latency_frames=self.latency_frames,
+            camera=None if self.camera is None else self.camera.build(),
+        )
 
 
 class OutputSection(_Section):
