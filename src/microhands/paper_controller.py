@@ -371,23 +371,7 @@ class PaperController:
         formation = formation_terms(y, self._pairs, distances, cfg.formation_strength, cfg.chi)
 
         # collision avoidance (26)-(30) with the adaptive rotation of (55)
-        # released and parked fingertips take no part: they are on their way out of the contact
-        # they were released for, and would otherwise hold the hands apart at it
-        leaving = self._parked | self._released
-        pairs = collision_pairs(y, np.where(leaving, -1, hand), cfg.collision_distance_um)
-        collision = collision_terms(
-            y, pairs, cfg.collision_distance_um, cfg.collision_beta, cfg.collision_strength
-        )
-        weighted = s_inv * self.nominal_omega * s_inv * xi  # Λ_k Δξ_k, Λ = S⁻¹ Ω S⁻ᵀ
-        w = bracket_rows(pairs, hand, weighted)
-        theta = adaptive_rotation(w, collision.psi, self._angles.previous(pairs))
-        self._angles = self._angles.updated(pairs, theta)
-        guarded = np.zeros(len(pairs), dtype=bool)
-        if cfg.collision_guard_fraction is not None:
-            gap = np.linalg.norm(y[pairs[:, 0]] - y[pairs[:, 1]], axis=1)
-            guarded = gap < cfg.collision_guard_fraction * cfg.collision_distance_um
-            theta = np.where(guarded, 0.0, theta)
-        avoidance = rho(pairs, collision.psi, theta, cfg.collision_strength, len(tips))
+        avoidance, n_pairs, n_guarded = self._avoidance(y, hand, s_inv, xi)
 
         # trap command (36)
         grasping = ~self._released & ~self._parked
@@ -444,12 +428,39 @@ class PaperController:
                 "theta_hat_z": theta_z_now,
                 "stage_sliding": self.stage.sliding.copy(),
                 "hand_angle": self._hand_angle(y, hand),
-                "collision_pairs": np.array(float(len(pairs))),
-                "collision_guarded": np.array(float(guarded.sum())),
+                "collision_pairs": np.array(float(n_pairs)),
+                "collision_guarded": np.array(float(n_guarded)),
                 "saturated": np.array(float(saturated.sum())),
                 "speed_limited_hands": np.array(float(saturated_hands.sum())),
             },
         )
+
+    def _avoidance(
+        self, y: FloatArray, hand: NDArray[np.int64], s_inv: FloatArray, xi: FloatArray
+    ) -> tuple[FloatArray, int, int]:
+        """ρ_ki of (29) with each pair's angle from (55); also the numbers of pairs and guarded."""
+        cfg = self.config
+        # released and parked fingertips take no part: they are on their way out of the contact
+        # they were released for, and would otherwise hold the hands apart at it
+        leaving = self._parked | self._released
+        pairs = collision_pairs(y, np.where(leaving, -1, hand), cfg.collision_distance_um)
+        if len(pairs) == 0:
+            self._angles = PairAngles.empty(len(y))
+            return np.zeros_like(y), 0, 0
+        collision = collision_terms(
+            y, pairs, cfg.collision_distance_um, cfg.collision_beta, cfg.collision_strength
+        )
+        weighted = s_inv * self.nominal_omega * s_inv * xi  # Λ_k Δξ_k, Λ = S⁻¹ Ω S⁻ᵀ
+        w = bracket_rows(pairs, hand, weighted)
+        theta = adaptive_rotation(w, collision.psi, self._angles.previous(pairs))
+        self._angles = self._angles.updated(pairs, theta)
+        guarded = np.zeros(len(pairs), dtype=bool)
+        if cfg.collision_guard_fraction is not None:
+            gap = np.linalg.norm(y[pairs[:, 0]] - y[pairs[:, 1]], axis=1)
+            guarded = gap < cfg.collision_guard_fraction * cfg.collision_distance_um
+            theta = np.where(guarded, 0.0, theta)
+        avoidance = rho(pairs, collision.psi, theta, cfg.collision_strength, len(y))
+        return avoidance, len(pairs), int(guarded.sum())
 
     def _sampled_data_terms(self, n_k: FloatArray) -> tuple[FloatArray, FloatArray]:
         """Per hand and axis, the gain g_k and the stage-carry time c_k (module notes)."""
