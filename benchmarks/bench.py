@@ -1,0 +1,125 @@
+"""Benchmarks of microhands (issue 6, first part): controller step and full-physics run.
+
+Usage::
+
+    python benchmarks/bench.py [--repeats 30]
+
+Prints one table with the machine described: median wall time of one step of the paper's
+controller (every term, collision search included) for hands × fingertips = 2 × 4, 10 × 5,
+100 × 5, 1000 × 5, and one run of exp1 in the full contact + Brownian plant (wall time,
+real-time factor, with the numba compile time measured separately in a fresh process).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import subprocess
+import sys
+import tempfile
+import time
+from importlib import resources
+
+import numpy as np
+
+from microhands.interface import Measurement, RigDescription
+from microhands.paper_controller import PaperController, PaperControllerConfig
+from microhands.regions import Circle, DynamicRegion, ReferencePoint
+from microhands.scenario import parse_scenario
+from microhands.simulator import simulate
+from microhands.stage_control import HoldTrajectory
+
+
+def _grid_controller(hands: int, fingers: int) -> tuple[PaperController, Measurement]:
+    """``hands`` caged objects on a square grid 20 µm apart, a region in the middle."""
+    side = int(np.ceil(np.sqrt(hands)))
+    centres = np.array([(20.0 * (k % side), 20.0 * (k // side)) for k in range(hands)])
+    angle = 2 * np.pi * np.arange(fingers) / fingers
+    ring = 6.55 * np.stack([np.cos(angle), np.sin(angle)], axis=1)
+    y = (centres[:, None, :] + ring[None]).reshape(-1, 2)
+    rig = RigDescription(
+        control_period_s=1 / 210, fingertip_hand=np.repeat(np.arange(hands), fingers),
+        hand_object=np.arange(hands), fov_um=(1e4, 1e4),
+    )  # fmt: skip
+    first = Measurement(
+        time_s=0.0, fingertip_position_um=y, object_position_um=centres,
+        object_angle_rad=np.zeros(hands), stage_position_um=np.zeros(2),
+        stage_velocity_um_s=np.zeros(2),
+    )  # fmt: skip
+    middle = (10.0 * side, 10.0 * side)
+    region = DynamicRegion(
+        shape=Circle(radius_um=10.0), reference=ReferencePoint(position_um=middle, frame="fov"),
+        strengths=1e-4,
+    )  # fmt: skip
+    controller = PaperController(
+        PaperControllerConfig(), [region], HoldTrajectory(position_um=(0, 0))
+    )
+    controller.reset(rig, first)
+    return controller, first
+
+
+def controller_step_ms(hands: int, fingers: int, repeats: int) -> float:
+    """Median wall time (ms) of one controller step."""
+    controller, measurement = _grid_controller(hands, fingers)
+    controller.step(measurement)
+    times = []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        controller.step(measurement)
+        times.append(time.perf_counter() - start)
+    return 1e3 * float(np.median(times))
+
+
+def exp1_run() -> tuple[float, float]:
+    """(wall time s, simulated s) of exp1 in the contact plant, after compilation."""
+    text = (resources.files("microhands") / "scenarios" / "exp1.yaml").read_text()
+    scenario = parse_scenario(text)
+    setup = scenario.to_setup()
+    start = time.perf_counter()
+    simulate(setup, scenario.make_controller(setup))
+    return time.perf_counter() - start, setup.timing.duration_s
+
+
+def compile_time_s() -> float:
+    """Wall time of a 0.05 s contact-plant run in a fresh process with an empty numba cache,
+    minus the same run once compiled: the JIT cost a first run on a new machine pays."""
+    code = (
+        "import time, numpy as np\n"
+        "from microhands import FingertipSpec, Layout, RigSpec, SimulationSetup, TimingSpec\n"
+        "from microhands import HoldController, simulate\n"
+        "s = SimulationSetup(rig=RigSpec(), layout=Layout(fingertips=(FingertipSpec("
+        "position_um=(10.0, 10.0)), FingertipSpec(position_um=(16.0, 10.0)))),"
+        " timing=TimingSpec(duration_s=0.05))\n"
+        "t = time.perf_counter(); simulate(s, HoldController()); a = time.perf_counter() - t\n"
+        "t = time.perf_counter(); simulate(s, HoldController()); b = time.perf_counter() - t\n"
+        "print(a - b)\n"
+    )
+    with tempfile.TemporaryDirectory() as cache:
+        env = dict(os.environ, NUMBA_CACHE_DIR=cache)
+        out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                             env=env, check=True)  # fmt: skip
+    return float(out.stdout.strip().splitlines()[-1])
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--repeats", type=int, default=30)
+    args = parser.parse_args()
+    print(f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
+          f"Python {platform.python_version()}, NumPy {np.__version__}")  # fmt: skip
+    print(f"{'benchmark':44s} {'median':>12s}")
+    for hands, fingers in ((2, 4), (10, 5), (100, 5), (1000, 5)):
+        repeats = args.repeats if hands < 1000 else max(5, args.repeats // 3)
+        ms = controller_step_ms(hands, fingers, repeats)
+        print(f"{f'controller step, {hands} × {fingers}':44s} {ms:9.3f} ms")
+    walls = [exp1_run() for _ in range(3)]
+    wall = float(np.median([w for w, _ in walls]))
+    simulated = walls[0][1]
+    print(f"{'exp1, contact + Brownian plant, wall time':44s} {wall:9.2f} s")
+    print(f"{'exp1 real-time factor (simulated s / wall s)':44s} {simulated / wall:9.2f} ×")
+    print(f"{'numba compile time of a first run':44s} {compile_time_s():9.2f} s")
+
+
+if __name__ == "__main__":
+    main()
