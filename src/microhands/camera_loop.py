@@ -13,7 +13,6 @@ from __future__ import annotations
 import csv
 import io
 import os
-import tempfile
 from collections import deque
 from collections.abc import Sequence
 from pathlib import Path
@@ -22,6 +21,7 @@ import numpy as np
 import xarray as xr
 from numpy.typing import NDArray
 
+from microhands.atomic import write_atomically
 from microhands.background import Background, fit_background
 from microhands.camera import CameraSpec, render
 from microhands.detection import DetectorSpec, FovDetections, detect
@@ -105,25 +105,18 @@ def write_tracks(
 ) -> Path:
     """Write tracks atomically: CSV (:data:`TRACK_COLUMNS`) or, for a ``.nc`` path, NetCDF."""
     target = Path(path)
-    handle, temporary = tempfile.mkstemp(
-        dir=target.parent, prefix=f".{target.name}.", suffix=".tmp"
-    )
-    os.close(handle)
-    try:
+
+    def write(name: str) -> None:
         if target.suffix == ".nc":
-            tracks_dataset(tracks, fingertip_hand).to_netcdf(temporary, engine="h5netcdf")
-        else:
-            buffer = io.StringIO()
-            writer = csv.writer(buffer, lineterminator="\n")
-            writer.writerow(TRACK_COLUMNS)
-            writer.writerows(_rows(tracks, fingertip_hand))
-            Path(temporary).write_text(buffer.getvalue(), encoding="utf-8")
-        os.chmod(temporary, 0o644)
-        os.replace(temporary, target)
-    except BaseException:
-        Path(temporary).unlink(missing_ok=True)
-        raise
-    return target
+            tracks_dataset(tracks, fingertip_hand).to_netcdf(name, engine="h5netcdf")
+            return
+        buffer = io.StringIO()
+        writer = csv.writer(buffer, lineterminator="\n")
+        writer.writerow(TRACK_COLUMNS)
+        writer.writerows(_rows(tracks, fingertip_hand))
+        Path(name).write_text(buffer.getvalue(), encoding="utf-8")
+
+    return write_atomically(target, write)
 
 
 class CameraMeasurement:

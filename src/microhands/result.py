@@ -9,7 +9,6 @@ that followed. Result files open with ``xarray.open_dataset`` alone (dims ``time
 from __future__ import annotations
 
 import os
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -17,6 +16,7 @@ import numpy as np
 import xarray as xr
 from numpy.typing import NDArray
 
+from microhands.atomic import write_atomically
 from microhands.events import Event
 
 FloatArray = NDArray[np.float64]
@@ -187,20 +187,10 @@ class SimulationResult:
         target = Path(path)
         if not target.parent.is_dir():
             raise FileNotFoundError(f"output directory {target.parent} does not exist")
-        handle, temporary = tempfile.mkstemp(
-            dir=target.parent, prefix=f".{target.name}.", suffix=".tmp"
+        return write_atomically(
+            target,
+            lambda name: self.to_dataset().to_netcdf(name, engine="h5netcdf", invalid_netcdf=False),
         )
-        os.close(handle)
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(temporary, 0o666 & ~umask)  # mkstemp makes it private; give it normal rights
-        try:
-            self.to_dataset().to_netcdf(temporary, engine="h5netcdf", invalid_netcdf=False)
-            os.replace(temporary, target)
-        except BaseException:
-            Path(temporary).unlink(missing_ok=True)
-            raise
-        return target
 
 
 def load_result(path: str | os.PathLike[str]) -> SimulationResult:

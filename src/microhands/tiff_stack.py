@@ -8,13 +8,14 @@ Stacks are written ImageJ-compatible: (T, ny, nx) frames, the pixel size in the 
 from __future__ import annotations
 
 import os
-import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import tifffile
 from numpy.typing import ArrayLike, NDArray
+
+from microhands.atomic import write_atomically
 
 
 @dataclass(frozen=True, kw_only=True, slots=True)
@@ -58,18 +59,12 @@ def write_tiff_stack(
     if frame_interval_s is not None:
         metadata["finterval"] = frame_interval_s
     resolution = None if pixel_size_um is None else (1 / pixel_size_um[0], 1 / pixel_size_um[1])
-    handle, temporary = tempfile.mkstemp(
-        dir=target.parent, prefix=f".{target.name}.", suffix=".tmp"
+    return write_atomically(
+        target,
+        lambda name: tifffile.imwrite(
+            name, data, imagej=True, resolution=resolution, metadata=metadata
+        ),
     )
-    os.close(handle)
-    try:
-        tifffile.imwrite(temporary, data, imagej=True, resolution=resolution, metadata=metadata)
-        os.chmod(temporary, 0o644)
-        os.replace(temporary, target)
-    except BaseException:
-        Path(temporary).unlink(missing_ok=True)
-        raise
-    return target
 
 
 def read_tiff_stack(path: str | os.PathLike[str]) -> TiffStack:
