@@ -23,9 +23,9 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy.spatial import cKDTree
 
 from microhands.formation import pair_scatter
+from microhands.neighbours import pairs_of_different_groups
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -54,16 +54,9 @@ def collision_pairs(y: ArrayLike, hand: ArrayLike, r_um: float) -> IntArray:
     ndarray
         (P, 2) int64 pairs with ``i < j``, sorted lexicographically.
     """
-    y = np.asarray(y, dtype=float).reshape(-1, 2)
-    hand = np.asarray(hand, dtype=np.int64)
-    members = np.flatnonzero(hand >= 0)
-    if members.size < 2 or not r_um > 0:
+    if not r_um > 0:
         return np.empty((0, 2), dtype=np.int64)
-    found = cKDTree(y[members]).query_pairs(r_um, output_type="ndarray")
-    pairs = members[np.asarray(found, dtype=np.int64).reshape(-1, 2)]
-    pairs = pairs[hand[pairs[:, 0]] != hand[pairs[:, 1]]]
-    pairs = np.sort(pairs, axis=1)
-    return pairs[np.lexsort((pairs[:, 1], pairs[:, 0]))]
+    return pairs_of_different_groups(y, hand, r_um)
 
 
 @dataclass(frozen=True, kw_only=True, slots=True)

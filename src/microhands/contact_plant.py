@@ -10,9 +10,10 @@ Per substep Δt (Euler–Maruyama):
 3. overlaps are removed by equal and opposite contact impulses
    (:func:`microhands.geometry.resolve_contacts`): the contact forces ``f_ki`` of (3)–(4).
 
-Candidate contact pairs come from a Verlet list (a k-d tree with a skin, rebuilt each frame and
-whenever a body has moved more than half the skin), so the cost grows with the number of bodies,
-not its square. The whole frame runs in one compiled call.
+Candidate contact pairs come from a Verlet list (a cell list with a skin,
+:mod:`microhands.neighbours`; rebuilt each frame and whenever a body has moved more than half the
+skin), so the cost grows with the number of bodies, not its square. The whole frame runs in one
+compiled call.
 """
 
 from __future__ import annotations
@@ -22,13 +23,13 @@ import math
 import numba
 import numpy as np
 from numpy.typing import NDArray
-from scipy.spatial import cKDTree
 
 from microhands.actuators import Actuators
 from microhands.config import SimulationSetup
 from microhands.events import Event
 from microhands.geometry import body_labels, pair_depths, resolve_contacts
 from microhands.interface import Command, Measurement
+from microhands.neighbours import pairs_with_gap_below
 from microhands.plant import FrameReport
 
 FloatArray = NDArray[np.float64]
@@ -185,14 +186,7 @@ class ContactPlant:
     def _candidate_pairs(self) -> NDArray[np.int64]:
         if self.position_um.shape[0] < 2:
             return np.zeros((0, 2), dtype=np.int64)
-        reach = self._bounding.max() * 2.0 + VERLET_SKIN_um
-        pairs = cKDTree(self.position_um).query_pairs(reach, output_type="ndarray")
-        if pairs.shape[0] == 0:
-            return np.zeros((0, 2), dtype=np.int64)
-        gap = np.linalg.norm(
-            self.position_um[pairs[:, 0]] - self.position_um[pairs[:, 1]], axis=1
-        ) - self._bounding[pairs].sum(axis=1)
-        return np.ascontiguousarray(pairs[gap < VERLET_SKIN_um], dtype=np.int64)
+        return pairs_with_gap_below(self.position_um, self._bounding, VERLET_SKIN_um)
 
     # -- dynamics ---------------------------------------------------------------------------
     def advance(self, command: Command, time_s: float) -> FrameReport:
