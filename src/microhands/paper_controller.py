@@ -52,6 +52,7 @@ is not guaranteed then; the recorded ``saturated`` count shows when that happens
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
@@ -66,6 +67,11 @@ from microhands.collision import (
     collision_terms,
     rho,
 )
+from microhands.control_kernels import (
+    desired_distances_compiled,
+    formation_eta,
+    hand_centroids_compiled,
+)
 from microhands.formation import (
     formation_pairs,
     formation_terms,
@@ -75,6 +81,7 @@ from microhands.formation import (
 from microhands.interface import Command, Measurement, RigDescription
 from microhands.regions import DynamicRegion
 from microhands.stage_control import StageController, StageGains, StageTrajectory
+from microhands.trap_command import trap_command, trap_command_reference
 
 FloatArray = NDArray[np.float64]
 
@@ -132,6 +139,10 @@ class PaperControllerConfig:
         Saturation of the commanded trap speed (``None``: none).
     sampled_data
         Realise (36) at the control rate (see the module notes); ``False`` sends (36) verbatim.
+    compiled
+        Compute the per-fingertip sums and the trap command in compiled loops
+        (:mod:`microhands.control_kernels`, :mod:`microhands.trap_command`); ``False`` uses the
+        plain NumPy references. Same results (tested); the compiled path is several times faster.
     stage
         Gains of the stage controller.
     """
@@ -155,7 +166,13 @@ class PaperControllerConfig:
     max_trap_offset_um: float | None = 1.25
     max_trap_speed_um_s: float | None = None
     sampled_data: bool = True
+    compiled: bool = True
     stage: StageGains = field(default_factory=StageGains)
+
+
+def _limit(value: float | None) -> float:
+    """A saturation for the trap-command kernels: NaN for none."""
+    return math.nan if value is None else float(value)
 
 
 def _procrustes_angle(offsets: FloatArray, reference: FloatArray, hand: NDArray[np.int64],
@@ -212,6 +229,7 @@ class PaperController:
         self._tips = np.flatnonzero(member)
         self._tip_hand = self._hand[self._tips]
         self.regions = list(self._regions_in) * (n_hands if len(self._regions_in) == 1 else 1)
+        self._groups_key: tuple[int, ...] | None = None
         if len(self.regions) != n_hands:
             raise ValueError(f"{len(self._regions_in)} regions given for {n_hands} hands")
         omega = np.array(cfg.nominal_omega_per_s, dtype=float).reshape(-1, 2)
@@ -238,7 +256,17 @@ class PaperController:
         self._object_weights[np.arange(n_hands), self._hand_object] = 1.0
 
     def _centroids(self, y: FloatArray, grasping: NDArray[np.bool_] | None = None) -> FloatArray:
-        return hand_centroids(y, self._tip_hand, self._n_hands, grasping)
+        centroids = hand_centroids_compiled if self.config.compiled else hand_centroids
+        return centroids(y, self._tip_hand, self._n_hands, grasping)
+
+    def _region_groups(self) -> list[tuple[DynamicRegion, NDArray[np.bool_]]]:
+        """Each distinct region with the mask of the hands it serves (cached until it changes)."""
+        key = tuple(map(id, self.regions))
+        if self._groups_key != key:
+            unique = {id(r): r for r in self.regions}.values()
+            self._groups = [(r, np.array([h is r for h in self.regions])) for r in unique]
+            self._groups_key = key
+        return self._groups
 
     @property
     def initial_regions(self) -> tuple[DynamicRegion, ...]:
@@ -350,8 +378,7 @@ class PaperController:
         scaling = np.ones((n_hands, 2))
         xr_dot = np.zeros((n_hands, 2))
         reference = np.zeros((n_hands, 2))
-        for region in {id(r): r for r in self.regions}.values():
-            which = np.array([r is region for r in self.regions])
+        for region, which in self._region_groups():
             ev = region.evaluate(t, x[which], z, z_dot)
             xi[which], potential[which] = ev.region_error, ev.potential
             scaling[which], xr_dot[which] = ev.scaling, ev.xr_dot
@@ -360,54 +387,33 @@ class PaperController:
         s_inv = 1.0 / scaling
 
         # formation keeping (16)-(18) with repositioning (19)-(25)
-        offsets = np.einsum("pij,pj->pi", self._pair_scaling, self._offsets0)  # S_ij Δy_ij0
         if self._released.any():
+            offsets = np.einsum("pij,pj->pi", self._pair_scaling, self._offsets0)  # S_ij Δy_ij0
             distances = release_distances(
                 y, self._pairs, offsets, self._released, self._release_centroid, hand,
                 cfg.release_speed_ratio,
             )  # fmt: skip
         else:  # nothing released: the desired distances are those of (16)
-            distances = np.sqrt((offsets**2).sum(axis=1))
-        formation = formation_terms(y, self._pairs, distances, cfg.formation_strength, cfg.chi)
+            distances = self._desired_distances()
+        if cfg.compiled:
+            eta = formation_eta(y, self._pairs, distances, cfg.formation_strength, cfg.chi)
+        else:
+            eta = formation_terms(y, self._pairs, distances, cfg.formation_strength, cfg.chi).eta
 
         # collision avoidance (26)-(30) with the adaptive rotation of (55)
         avoidance, n_pairs, n_guarded = self._avoidance(y, hand, s_inv, xi)
 
-        # trap command (36)
-        grasping = ~self._released & ~self._parked
-        n_k = np.maximum(np.bincount(hand, weights=grasping.astype(float), minlength=n_hands), 1)
-        feedback = cfg.k_q * s_inv * xi
-        saturated_hands = np.zeros(n_hands, dtype=bool)
-        if cfg.max_hand_speed_um_s is not None:
-            # an offset o gives the hand the speed n_k Ω_k o in continuous time (8)
-            limit = cfg.max_hand_speed_um_s / (n_k[:, None] * self.nominal_omega)
-            worst = (np.abs(feedback) / limit).max(axis=1)
-            saturated_hands = worst > 1.0
-            feedback[saturated_hands] /= worst[saturated_hands, None]
-        region_offset = (1.0 + self.phi_hat) * xr_dot / n_k[:, None] - feedback
-        interaction = (
-            cfg.k_q * s_inv[hand] * (cfg.alpha * formation.eta + cfg.collision_weight * avoidance)
-        )
-        offset = region_offset[hand] - interaction + self._rotation_offset(t, y, hand)
-        if cfg.sampled_data:
-            gain, carry = self._sampled_data_terms(n_k)
-            offset = gain[hand] * offset - carry[hand] * z_dot
-        offset[self._parked] = 0.0  # parked fingertips hold still
-        saturated = np.zeros(len(tips), dtype=bool)
-        if cfg.max_trap_offset_um is not None:
-            norm = np.linalg.norm(offset, axis=1)
-            saturated = norm > cfg.max_trap_offset_um
-            offset[saturated] *= (cfg.max_trap_offset_um / norm[saturated])[:, None]
-
-        q = self._last_q.copy()
-        q[tips] = y - z + offset
-        if cfg.max_trap_speed_um_s is not None:
-            step = q - self._last_q
-            length = np.linalg.norm(step, axis=1)
-            limit = cfg.max_trap_speed_um_s * self._period
-            fast = length > limit
-            q[fast] = self._last_q[fast] + step[fast] * (limit / length[fast])[:, None]
-            saturated |= fast[tips]
+        # trap command (36) with the sampled-data realisation and the saturations
+        angle = self._hand_angle(y, hand)
+        command = trap_command if cfg.compiled else trap_command_reference
+        q, n_saturated, n_speed_limited = command(
+            y, hand, tips, self._last_q, z, z_dot, s_inv, xi, xr_dot, self.phi_hat,
+            self.nominal_omega, ~self._released & ~self._parked, self._parked,
+            cfg.alpha * eta + cfg.collision_weight * avoidance,
+            self._rotation_offset(t, y, hand, angle), cfg.k_q, _limit(cfg.max_hand_speed_um_s),
+            _limit(cfg.max_trap_offset_um), _limit(cfg.max_trap_speed_um_s), self._period,
+            cfg.sampled_data,
+        )  # fmt: skip
         self._last_q = q
 
         # adaptive law (37), forward Euler over the control period
@@ -427,11 +433,11 @@ class PaperController:
                 "phi_hat": phi_now,
                 "theta_hat_z": theta_z_now,
                 "stage_sliding": self.stage.sliding.copy(),
-                "hand_angle": self._hand_angle(y, hand),
+                "hand_angle": angle,
                 "collision_pairs": np.array(float(n_pairs)),
                 "collision_guarded": np.array(float(n_guarded)),
-                "saturated": np.array(float(saturated.sum())),
-                "speed_limited_hands": np.array(float(saturated_hands.sum())),
+                "saturated": np.array(float(n_saturated)),
+                "speed_limited_hands": np.array(float(n_speed_limited)),
             },
         )
 
@@ -462,12 +468,12 @@ class PaperController:
         avoidance = rho(pairs, collision.psi, theta, cfg.collision_strength, len(y))
         return avoidance, len(pairs), int(guarded.sum())
 
-    def _sampled_data_terms(self, n_k: FloatArray) -> tuple[FloatArray, FloatArray]:
-        """Per hand and axis, the gain g_k and the stage-carry time c_k (module notes)."""
-        rate = n_k[:, None] * self.nominal_omega
-        dt = self._period
-        settled = -np.expm1(-rate * dt)
-        return rate * dt / settled, (dt - settled / rate) / settled
+    def _desired_distances(self) -> FloatArray:
+        """``D_ij = ‖S_ij Δy_ij0‖`` of (16)."""
+        if self.config.compiled:
+            return desired_distances_compiled(self._offsets0, self._pair_scaling)
+        offsets = np.einsum("pij,pj->pi", self._pair_scaling, self._offsets0)
+        return np.sqrt((offsets**2).sum(axis=1))
 
     def _hand_angle(self, y: FloatArray, hand: NDArray[np.int64]) -> FloatArray:
         grasping = ~self._released & ~self._parked
@@ -475,13 +481,15 @@ class PaperController:
         offsets = (y - centroid[hand]) * grasping[:, None]
         return _procrustes_angle(offsets, self._reference_offsets, hand, self._n_hands)
 
-    def _rotation_offset(self, t: float, y: FloatArray, hand: NDArray[np.int64]) -> FloatArray:
-        """Tangential offsets turning each hand about its centre, (F, 2)."""
+    def _rotation_offset(
+        self, t: float, y: FloatArray, hand: NDArray[np.int64], angle: FloatArray
+    ) -> FloatArray:
+        """Tangential offsets turning each hand about its centre, (F, 2); ``angle`` is
+        :meth:`_hand_angle` of this step."""
         rate = self._rotation_rate.copy()
         turning = rate != 0.0
         aiming = np.isfinite(self._rotation_target)
         if aiming.any() or turning.any():
-            angle = self._hand_angle(y, hand)
             fresh = turning & ~np.isfinite(self._rotation_start[:, 0])
             self._rotation_start[fresh] = np.stack([np.full(fresh.sum(), t), angle[fresh]], 1)
             target = np.where(

@@ -1,0 +1,124 @@
+"""The controller's compiled fast paths against their plain NumPy references.
+
+They add in the same order, so they agree to rounding (a few units in the last place); the
+tolerances here are a million times below any physical effect and far below what a wrong sign,
+index or exponent would give.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from importlib import resources
+
+import numpy as np
+import pytest
+
+from microhands.control_kernels import (
+    desired_distances_compiled,
+    formation_eta,
+    hand_centroids_compiled,
+)
+from microhands.formation import (
+    desired_distances,
+    formation_pairs,
+    formation_terms,
+    hand_centroids,
+)
+from microhands.scenario import parse_scenario
+from microhands.simulator import simulate
+from microhands.trap_command import trap_command, trap_command_reference
+
+
+def _hands(rng: np.random.Generator, n_hands: int, fingers: int) -> tuple[np.ndarray, np.ndarray]:
+    centres = rng.uniform(0, 40 * math.sqrt(n_hands), (n_hands, 2))
+    angle = 2 * np.pi * np.arange(fingers) / fingers
+    ring = 6.55 * np.stack([np.cos(angle), np.sin(angle)], axis=1)
+    y = (centres[:, None] + ring[None]).reshape(-1, 2) + rng.normal(0, 0.3, (n_hands * fingers, 2))
+    return y, np.repeat(np.arange(n_hands), fingers)
+
+
+@pytest.mark.parametrize(("n_hands", "fingers"), [(1, 3), (2, 4), (37, 5)])
+def test_formation_kernels_equal_reference(n_hands: int, fingers: int) -> None:
+    rng = np.random.default_rng(n_hands)
+    y, hand = _hands(rng, n_hands, fingers)
+    pairs = formation_pairs(hand)
+    offsets0 = y[pairs[:, 0]] - y[pairs[:, 1]] + rng.normal(0, 0.5, (len(pairs), 2))
+    scaling = np.eye(2) + rng.normal(0, 0.1, (len(pairs), 2, 2))
+    distance = desired_distances(offsets0, scaling)
+    np.testing.assert_allclose(desired_distances_compiled(offsets0, scaling), distance, rtol=1e-14)
+    for chi in (1, 2, 3):
+        expected = formation_terms(y, pairs, distance, 1e-3, chi).eta
+        assert np.abs(expected).max() > 0
+        eta = formation_eta(y, pairs, distance, 1e-3, chi)
+        np.testing.assert_allclose(eta, expected, rtol=1e-12, atol=1e-12 * np.abs(expected).max())
+
+
+def test_centroid_kernel_equals_reference() -> None:
+    rng = np.random.default_rng(5)
+    y, hand = _hands(rng, 12, 4)
+    hand[[3, 17]] = -1  # fingertips of no hand
+    mask = rng.random(len(hand)) > 0.3
+    mask[hand == 5] = False  # a hand with no selected fingertip: NaN
+    for m in (None, mask):
+        np.testing.assert_array_equal(
+            hand_centroids_compiled(y, hand, 13, m), hand_centroids(y, hand, 13, m)
+        )
+    assert np.isnan(hand_centroids_compiled(y, hand, 13, mask)[[5, 12]]).all()
+
+
+@pytest.mark.parametrize("limits", ["none", "hand", "offset", "speed", "all"])
+@pytest.mark.parametrize("sampled_data", [True, False])
+def test_trap_command_kernel_equals_reference(limits: str, sampled_data: bool) -> None:
+    rng = np.random.default_rng(len(limits) + sampled_data)
+    n_hands, fingers = 6, 4
+    y, hand = _hands(rng, n_hands, fingers)
+    tips = np.arange(len(hand)) + 2  # two fingertips of no hand come first
+    n_all = len(hand) + 2
+    grasping = rng.random(len(hand)) > 0.2
+    parked = ~grasping & (rng.random(len(hand)) > 0.5)
+    chosen = {
+        "hand": (0.5, math.nan, math.nan),
+        "offset": (math.nan, 0.3, math.nan),
+        "speed": (math.nan, math.nan, 40.0),
+        "all": (0.5, 0.3, 40.0),
+    }.get(limits, (math.nan, math.nan, math.nan))
+    args = dict(
+        y=y, hand=hand, tips=tips, last_q=rng.normal(0, 1, (n_all, 2)) + np.r_[np.zeros((2, 2)), y],
+        z=rng.normal(0, 5, 2), z_dot=rng.normal(0, 3, 2),
+        s_inv=rng.uniform(0.5, 2, (n_hands, 2)), xi=rng.normal(0, 3e3, (n_hands, 2)),
+        xr_dot=rng.normal(0, 2, (n_hands, 2)), phi_hat=rng.uniform(0.005, 0.02, (n_hands, 2)),
+        nominal_omega=rng.uniform(60, 100, (n_hands, 2)), grasping=grasping, parked=parked,
+        interaction_um=rng.normal(0, 300, (len(hand), 2)),
+        rotation_um=rng.normal(0, 0.01, (len(hand), 2)), k_q=5e-4,
+        max_hand_speed_um_s=chosen[0], max_trap_offset_um=chosen[1],
+        max_trap_speed_um_s=chosen[2], period_s=1 / 210, sampled_data=sampled_data,
+    )  # fmt: skip
+    q_ref, saturated_ref, limited_ref = trap_command_reference(**args)
+    q, saturated, limited = trap_command(**args)
+    np.testing.assert_allclose(q, q_ref, rtol=0, atol=1e-12)
+    assert (saturated, limited) == (saturated_ref, limited_ref)
+    if limits in ("offset", "all"):
+        assert saturated > 0
+    if limits in ("hand", "all"):
+        assert limited > 0
+
+
+@pytest.mark.parametrize("name", ["exp1", "exp2", "exp3"])
+def test_compiled_controller_runs_like_the_reference(name: str) -> None:
+    """1.5 s of each experiment in the contact + Brownian plant: same trajectories."""
+    text = (resources.files("microhands") / "scenarios" / f"{name}.yaml").read_text()
+    scenario = parse_scenario(text)
+    setup = scenario.to_setup()
+    setup = dataclasses.replace(setup, timing=dataclasses.replace(setup.timing, duration_s=1.5))
+    runs = []
+    for compiled in (True, False):
+        controller = scenario.make_controller(setup)
+        paper = getattr(controller, "inner", controller)
+        paper.config = dataclasses.replace(paper.config, compiled=compiled)
+        assert paper.config.compiled is compiled
+        runs.append(simulate(setup, controller))
+    fast, reference = runs
+    for key in ("y", "x", "theta", "z"):
+        np.testing.assert_allclose(fast.series[key], reference.series[key], rtol=0, atol=1e-9)
+    assert [e.kind for e in fast.events] == [e.kind for e in reference.events]
