@@ -65,6 +65,7 @@ class Actuators:
         self.stage_position_um = np.array(rig.stage.initial_position_um, dtype=float)
         self.stage_velocity_um_s = np.array(rig.stage.initial_velocity_um_s, dtype=float)
         self._outside_fov = np.zeros(self.trap_fov_um.shape[0], dtype=bool)
+        self._labels = body_labels(self.trap_fov_um.shape[0], 0)
         self._at_limit = False
 
     @property
@@ -81,9 +82,8 @@ class Actuators:
         target = np.asarray(command.trap_position_fov_um, dtype=float)
         clamped = np.clip(target, 0.0, fov)
         outside = np.any(clamped != target, axis=1)
-        labels = body_labels(target.shape[0], 0)
         events = [
-            Event(time_s=time_s, kind="trap_outside_fov", body=labels[i])
+            Event(time_s=time_s, kind="trap_outside_fov", body=self._labels[i])
             for i in np.flatnonzero(outside & ~self._outside_fov)
         ]
         self._outside_fov = outside

@@ -163,7 +163,7 @@ class ContactPlant:
         initial_trap = layout.fingertip_position_um - np.asarray(rig.stage.initial_position_um)
         self._actuators = Actuators(rig, initial_trap, frame_s, self.n_substeps)
         self._escaped = np.zeros(n_tips, dtype=bool)
-        self._in_contact: set[tuple[int, int]] = set()
+        self._in_contact = np.zeros(0, dtype=np.int64)  # pair keys i·n + j of pairs in contact
         self._pairs = self._candidate_pairs()
 
     # -- state ------------------------------------------------------------------------------
@@ -251,23 +251,34 @@ class ContactPlant:
         ]
 
     def _contact_events(self, time_s: float) -> list[Event]:
+        n_bodies = self.position_um.shape[0]
+        keys = self._pairs[:, 0] * n_bodies + self._pairs[:, 1]  # sorted: the pairs are
         if self._pairs.shape[0] == 0:
             depth = np.zeros(0)
         else:
             depth = pair_depths(self.position_um, self.angle_rad, self._semi_axes, self._pairs)
-        keys = [(int(i), int(j)) for i, j in self._pairs]
-        touching = {k for k, d in zip(keys, depth, strict=True) if d >= -CONTACT_BEGIN_GAP_um}
-        held = {k for k, d in zip(keys, depth, strict=True) if d >= -CONTACT_END_GAP_um}
-        now = touching | (self._in_contact & held)
-        began, ended = sorted(now - self._in_contact), sorted(self._in_contact - now)
+        touching = keys[depth >= -CONTACT_BEGIN_GAP_um]
+        held = keys[depth >= -CONTACT_END_GAP_um]
+        now = np.union1d(touching, np.intersect1d(self._in_contact, held, assume_unique=True))
+        began = np.setdiff1d(now, self._in_contact, assume_unique=True)
+        ended = np.setdiff1d(self._in_contact, now, assume_unique=True)
         self._in_contact = now
-        depth_of = dict(zip(keys, depth, strict=True))
+        if began.size == 0 and ended.size == 0:
+            return []
+
+        def depth_of(key: int) -> float:
+            at = int(np.searchsorted(keys, key))
+            return float(depth[at]) if at < keys.size and keys[at] == key else -math.inf
+
+        def labels(key: int) -> tuple[str, str]:
+            return self._labels[key // n_bodies], self._labels[key % n_bodies]
+
         return [
-            Event(time_s=time_s, kind="contact_begin", body=self._labels[i],
-                  other=self._labels[j], value=float(depth_of[(i, j)]))
-            for i, j in began
+            Event(time_s=time_s, kind="contact_begin", body=labels(k)[0], other=labels(k)[1],
+                  value=depth_of(k))
+            for k in began
         ] + [
-            Event(time_s=time_s, kind="contact_end", body=self._labels[i],
-                  other=self._labels[j], value=float(depth_of.get((i, j), -math.inf)))
-            for i, j in ended
+            Event(time_s=time_s, kind="contact_end", body=labels(k)[0], other=labels(k)[1],
+                  value=depth_of(k))
+            for k in ended
         ]  # fmt: skip

@@ -437,6 +437,8 @@ def scaling_state(scaling: Scaling, time_s: float) -> tuple[FloatArray, FloatArr
         If S is not finite and > 0 (S must stay invertible and orientation-preserving), or
         dS/dt is not finite.
     """
+    if isinstance(scaling, ConstantScaling):  # checked when it was made
+        return scaling.value(time_s), scaling.derivative(time_s)
     s = _diagonal(scaling.value(time_s), "scaling value")
     s_dot = _diagonal(scaling.derivative(time_s), "scaling derivative")
     if not (np.all(np.isfinite(s)) and np.all(s > 0)):
@@ -651,7 +653,7 @@ class DynamicRegion:
         offset = x - x_o
         delta_X = offset * s_inv
         h, grad_h = self.shape.constraints(delta_X)
-        lam = np.broadcast_to(np.asarray(self.strengths, dtype=float), (h.shape[1],))
+        lam = np.asarray(self.strengths, dtype=float)  # (1,) or (m,): broadcasts over h
         active = np.maximum(h, 0.0)
         weight = lam * active ** (self.beta - 1)
         return RegionEvaluation(
