@@ -14,6 +14,7 @@ from importlib import resources
 import numpy as np
 import pytest
 
+from microhands.contact_plant import _contact_transitions
 from microhands.control_kernels import (
     desired_distances_compiled,
     formation_eta,
@@ -122,3 +123,22 @@ def test_compiled_controller_runs_like_the_reference(name: str) -> None:
     for key in ("y", "x", "theta", "z"):
         np.testing.assert_allclose(fast.series[key], reference.series[key], rtol=0, atol=1e-9)
     assert [e.kind for e in fast.events] == [e.kind for e in reference.events]
+
+
+def test_contact_transitions_equal_set_reference() -> None:
+    """The contact plant's compiled begin/end bookkeeping against plain set operations."""
+    rng = np.random.default_rng(11)
+    begin, end = 0.01, 0.1
+    previous = np.zeros(0, dtype=np.int64)
+    for _ in range(200):
+        keys = np.unique(rng.integers(0, 60, rng.integers(0, 30)))
+        depth = rng.uniform(-0.2, 0.01, keys.size)
+        now, began, ended = _contact_transitions(keys, depth, previous, begin, end)
+        old = set(previous.tolist())
+        expected = {int(k) for k, d in zip(keys, depth, strict=True) if d >= -begin} | {
+            int(k) for k, d in zip(keys, depth, strict=True) if d >= -end and int(k) in old
+        }
+        assert now.tolist() == sorted(expected)
+        assert began.tolist() == sorted(expected - old)
+        assert ended.tolist() == sorted(old - expected)
+        previous = now

@@ -108,6 +108,49 @@ def _advance_substeps(
     return n_sub, worst
 
 
+@numba.njit(cache=True)
+def _contact_transitions(
+    keys: NDArray[np.int64],
+    depth: FloatArray,
+    previous: NDArray[np.int64],
+    begin_gap: float,
+    end_gap: float,
+) -> tuple[NDArray[np.int64], NDArray[np.int64], NDArray[np.int64]]:
+    """Pairs in contact now, those that began and those that ended (sorted pair keys).
+
+    A pair is in contact when its gap (−depth) is at most ``begin_gap``, or it was in contact
+    and its gap is at most ``end_gap`` (hysteresis). ``keys`` and ``previous`` are sorted.
+    """
+    now = np.empty(keys.shape[0], dtype=np.int64)
+    n_now = 0
+    p = 0
+    for a in range(keys.shape[0]):
+        while p < previous.shape[0] and previous[p] < keys[a]:
+            p += 1
+        was = p < previous.shape[0] and previous[p] == keys[a]
+        if depth[a] >= -begin_gap or (was and depth[a] >= -end_gap):
+            now[n_now] = keys[a]
+            n_now += 1
+    now = now[:n_now]
+    began = np.empty(n_now, dtype=np.int64)
+    ended = np.empty(previous.shape[0], dtype=np.int64)
+    n_began = n_ended = 0
+    a = b = 0
+    while a < n_now or b < previous.shape[0]:
+        if b == previous.shape[0] or (a < n_now and now[a] < previous[b]):
+            began[n_began] = now[a]
+            n_began += 1
+            a += 1
+        elif a == n_now or previous[b] < now[a]:
+            ended[n_ended] = previous[b]
+            n_ended += 1
+            b += 1
+        else:
+            a += 1
+            b += 1
+    return now, began[:n_began], ended[:n_ended]
+
+
 class ContactPlant:
     """Beads, objects, traps and stage with hard-body contacts and Brownian motion.
 
@@ -257,11 +300,9 @@ class ContactPlant:
             depth = np.zeros(0)
         else:
             depth = pair_depths(self.position_um, self.angle_rad, self._semi_axes, self._pairs)
-        touching = keys[depth >= -CONTACT_BEGIN_GAP_um]
-        held = keys[depth >= -CONTACT_END_GAP_um]
-        now = np.union1d(touching, np.intersect1d(self._in_contact, held, assume_unique=True))
-        began = np.setdiff1d(now, self._in_contact, assume_unique=True)
-        ended = np.setdiff1d(self._in_contact, now, assume_unique=True)
+        now, began, ended = _contact_transitions(
+            keys, depth, self._in_contact, CONTACT_BEGIN_GAP_um, CONTACT_END_GAP_um
+        )
         self._in_contact = now
         if began.size == 0 and ended.size == 0:
             return []
