@@ -278,6 +278,8 @@ class ContactPlant:
     ) -> list[Event]:
         if not self._gaussian:  # a linear trap has no edge to escape over
             return []
+        if not self._escaped.any() and not max_distance.max(initial=0.0) > self._escape_distance:
+            return []  # nothing escaped before, nothing escapes now
         held = self.stiffness_pN_per_um > 0
         escaped = held & ~self._escaped & (max_distance > self._escape_distance)
         end_distance = np.linalg.norm(trap_stage_um - self.position_um[: self.n_fingertips], axis=1)

@@ -10,6 +10,7 @@ the event reported) and, optionally, realises only positions on its resolution g
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -77,6 +78,14 @@ class StageTrajectory:
     hit_limit: bool
 
 
+@functools.lru_cache(maxsize=16)
+def _substep_times(frame_s: float, n_substeps: int) -> FloatArray:
+    """The substep midpoints and the frame's end, (n_substeps + 1,) s (read-only, cached)."""
+    times = np.append((np.arange(n_substeps) + 0.5) * (frame_s / n_substeps), frame_s)
+    times.setflags(write=False)
+    return times
+
+
 def advance_stage(
     position_um: FloatArray,
     velocity_um_s: FloatArray,
@@ -105,7 +114,7 @@ def advance_stage(
     StageTrajectory
         Positions at the substep midpoints and the end state.
     """
-    times = np.append((np.arange(n_substeps) + 0.5) * (frame_s / n_substeps), frame_s)
+    times = _substep_times(frame_s, n_substeps)
     position, velocity = stage_response(position_um, velocity_um_s, input_pN, spec, times)
     limits = np.asarray(spec.range_um, dtype=float)
     lower, upper = limits[:, 0], limits[:, 1]
