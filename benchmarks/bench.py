@@ -81,6 +81,35 @@ def exp1_run() -> tuple[float, float]:
     return time.perf_counter() - start, setup.timing.duration_s
 
 
+_MEMORY_RUN = """
+import dataclasses, resource, sys
+from importlib import resources
+from microhands.scenario import parse_scenario
+from microhands.simulator import simulate
+duration, every = float(sys.argv[1]), int(sys.argv[2])
+text = (resources.files("microhands") / "scenarios" / "exp1.yaml").read_text()
+scenario = parse_scenario(text)
+setup = scenario.to_setup()
+timing = dataclasses.replace(setup.timing, duration_s=duration, record_every=every)
+setup = dataclasses.replace(setup, timing=timing)
+before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+result = simulate(setup, scenario.make_controller(setup))
+peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+stored = sum(a.nbytes for a in (*result.series.values(), *result.telemetry.values()))
+print(peak / 1024, (peak - before) / 1024, stored / 2**20)
+"""
+
+
+def peak_memory_mib(duration_s: float, record_every: int) -> tuple[float, float, float]:
+    """Peak RSS of a fresh process running exp1 (MiB), its growth during the run (MiB), and the
+    size of the recorded arrays (MiB), for ``duration_s`` simulated and one frame in
+    ``record_every`` recorded."""
+    out = subprocess.run([sys.executable, "-c", _MEMORY_RUN, str(duration_s), str(record_every)],
+                         capture_output=True, text=True, check=True)  # fmt: skip
+    peak, growth, stored = (float(v) for v in out.stdout.split())
+    return peak, growth, stored
+
+
 def compile_time_s() -> float:
     """Wall time of a 0.05 s contact-plant run in a fresh process with an empty numba cache,
     minus the same run once compiled: the JIT cost a first run on a new machine pays."""
@@ -119,6 +148,10 @@ def main() -> None:
     print(f"{'exp1, contact + Brownian plant, wall time':44s} {wall:9.2f} s")
     print(f"{'exp1 real-time factor (simulated s / wall s)':44s} {simulated / wall:9.2f} ×")
     print(f"{'numba compile time of a first run':44s} {compile_time_s():9.2f} s")
+    for duration, every in ((20.0, 1), (200.0, 1), (200.0, 21)):
+        peak, growth, stored = peak_memory_mib(duration, every)
+        label = f"peak RSS, exp1 {duration:g} s, record 1/{every}"
+        print(f"{label:44s} {peak:9.0f} MiB  (run +{growth:.0f} MiB, recorded {stored:.1f} MiB)")
 
 
 if __name__ == "__main__":
