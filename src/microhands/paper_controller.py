@@ -373,17 +373,23 @@ class PaperController:
 
         # dynamic regions (9)-(15), reference velocity (34)
         n_hands = self._n_hands
-        xi = np.zeros((n_hands, 2))
-        potential = np.zeros(n_hands)
-        scaling = np.ones((n_hands, 2))
-        xr_dot = np.zeros((n_hands, 2))
+        xi, potential = np.zeros((n_hands, 2)), np.zeros(n_hands)
+        scaling, xr_dot = np.ones((n_hands, 2)), np.zeros((n_hands, 2))
         reference = np.zeros((n_hands, 2))
-        for region, which in self._region_groups():
-            ev = region.evaluate(t, x[which], z, z_dot)
-            xi[which], potential[which] = ev.region_error, ev.potential
-            scaling[which], xr_dot[which] = ev.scaling, ev.xr_dot
-            reference[which] = ev.reference_um
-        xi[~self._active], potential[~self._active] = 0.0, 0.0
+        groups = self._region_groups()
+        if len(groups) == 1:  # one region for every hand
+            ev = groups[0][0].evaluate(t, x, z, z_dot)
+            xi, potential = ev.region_error, ev.potential
+            scaling = np.broadcast_to(ev.scaling, (n_hands, 2)).copy()
+            xr_dot, reference = ev.xr_dot, np.broadcast_to(ev.reference_um, (n_hands, 2)).copy()
+        else:
+            for region, which in groups:
+                ev = region.evaluate(t, x[which], z, z_dot)
+                xi[which], potential[which] = ev.region_error, ev.potential
+                scaling[which], xr_dot[which] = ev.scaling, ev.xr_dot
+                reference[which] = ev.reference_um
+        if not self._active.all():  # merged-away hands have no region error
+            xi[~self._active], potential[~self._active] = 0.0, 0.0
         s_inv = 1.0 / scaling
 
         # formation keeping (16)-(18) with repositioning (19)-(25)
