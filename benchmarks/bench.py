@@ -7,7 +7,9 @@ Usage::
 Prints one table with the machine described: median wall time of one step of the paper's
 controller (every term, collision search included) for hands × fingertips = 2 × 4, 10 × 5,
 100 × 5, 1000 × 5, and one run of exp1 in the full contact + Brownian plant (wall time,
-real-time factor, with the numba compile time measured separately in a fresh process).
+real-time factor, with the numba compile time measured separately in a fresh process), and
+exp1 in the rigid-grasp plant against the same closed loop written with solve_ivp at equal
+accuracy (:mod:`peer_solve_ivp`).
 """
 
 from __future__ import annotations
@@ -22,6 +24,7 @@ import time
 from importlib import resources
 
 import numpy as np
+from peer_solve_ivp import peer_comparison, table_rows
 
 from microhands.interface import Measurement, RigDescription
 from microhands.paper_controller import PaperController, PaperControllerConfig
@@ -119,6 +122,8 @@ def main() -> None:
     print(f"{'exp1, contact + Brownian plant, wall time':44s} {wall:9.2f} s")
     print(f"{'exp1 real-time factor (simulated s / wall s)':44s} {simulated / wall:9.2f} ×")
     print(f"{'numba compile time of a first run':44s} {compile_time_s():9.2f} s")
+    for label, value in table_rows(peer_comparison(repeats=3)):
+        print(f"{label:44s} {value}")
 
 
 if __name__ == "__main__":
