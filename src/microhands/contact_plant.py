@@ -82,12 +82,16 @@ def _advance_substeps(
             position[i, 1] += gain * dy
         if brownian:
             for b in range(n_bodies):
-                c = math.cos(angle[b])
-                sn = math.sin(angle[b])
                 ex = kick_std[b, 0] * kicks[s, b, 0]
                 ey = kick_std[b, 1] * kicks[s, b, 1]
-                position[b, 0] += c * ex - sn * ey
-                position[b, 1] += sn * ex + c * ey
+                if angle[b] == 0.0:  # every bead, always: its frame is the lab frame
+                    position[b, 0] += ex
+                    position[b, 1] += ey
+                else:
+                    c = math.cos(angle[b])
+                    sn = math.sin(angle[b])
+                    position[b, 0] += c * ex - sn * ey
+                    position[b, 1] += sn * ex + c * ey
                 angle[b] += kick_std[b, 2] * kicks[s, b, 2]
         left = resolve_contacts(
             position, angle, semi_axes, mobility, pairs, tolerance, MAX_CONTACT_SWEEPS, impulse
