@@ -28,15 +28,23 @@ class Actuation:
     Attributes
     ----------
     trap_stage_um
-        Trap centres in the stage frame over each substep, (n_substeps, F, 2).
+        Trap centres in the stage frame over each substep, (n_substeps, F, 2): the FOV position
+        at the substep's start carried by the stage position at its middle.
+    trap_node_fov_um
+        Trap centres in the FOV frame at every substep boundary and middle (``t = k Δt/2``),
+        (2 n_substeps + 1, F, 2).
     stage_position_um
         Realised stage positions at each substep's middle, (n_substeps, 2).
+    stage_node_um
+        Realised stage positions at every substep boundary and middle, (2 n_substeps + 1, 2).
     events
         Limits reached while actuating.
     """
 
     trap_stage_um: FloatArray
+    trap_node_fov_um: FloatArray
     stage_position_um: FloatArray
+    stage_node_um: FloatArray
     events: list[Event]
 
 
@@ -87,21 +95,25 @@ class Actuators:
             for i in np.flatnonzero(outside & ~self._outside_fov)
         ]
         self._outside_fov = outside
-        dt = self._frame_s / self._n_substeps
-        elapsed = np.arange(self._n_substeps + 1) * dt
+        n = self._n_substeps
         limit = self._rig.trap.speed_limit_um_s
         start = self.trap_fov_um
         if limit is None:  # the device jumps to the command (zero-order hold)
-            traps = np.broadcast_to(clamped, (self._n_substeps, *clamped.shape))
+            nodes = np.broadcast_to(clamped, (2 * n + 1, *clamped.shape))
+            traps = nodes[: 2 * n : 2]
         else:
+            dt = self._frame_s / n
+            elapsed = np.empty(2 * n + 1)  # substep boundaries and midpoints
+            elapsed[0::2] = np.arange(n + 1) * dt
+            elapsed[1::2] = (np.arange(n) + 0.5) * dt
             offset = clamped - start
             distance = np.linalg.norm(offset, axis=1)
             travelled = np.minimum(distance[None, :], limit * elapsed[:, None])
             direction = np.divide(
                 offset, distance[:, None], out=np.zeros_like(offset), where=distance[:, None] > 0
             )
-            path = start[None] + travelled[..., None] * direction[None]
-            traps, clamped = path[:-1], path[-1]
+            nodes = start[None] + travelled[..., None] * direction[None]
+            traps, clamped = nodes[: 2 * n : 2], nodes[-1]
         self.trap_fov_um = np.array(clamped)
         stage = advance_stage(
             self.stage_position_um,
@@ -119,6 +131,8 @@ class Actuators:
         trap_stage = traps + stage.position_um[:, None, :]
         return Actuation(
             trap_stage_um=np.ascontiguousarray(trap_stage),
+            trap_node_fov_um=nodes,
             stage_position_um=stage.position_um,
+            stage_node_um=stage.node_position_um,
             events=events,
         )

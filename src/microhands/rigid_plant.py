@@ -154,7 +154,8 @@ class RigidGraspPlant:
         _rigid_frame(
             self._dt, self.object_position_um, self.object_angle_rad, self._free_tip_position,
             self._tip_object, self._offset_full, self.stiffness_pN_per_um, self.body_drag,
-            self.body_rotational_drag, self.bead_drag_pN_s_per_um, actuation.trap_stage_um,
+            self.body_rotational_drag, self.bead_drag_pN_s_per_um,
+            np.ascontiguousarray(actuation.trap_node_fov_um), actuation.stage_node_um,
             object_kicks, tip_kicks,
         )  # fmt: skip
         return FrameReport(
@@ -225,19 +226,31 @@ def _rigid_frame(
     body_drag: FloatArray,
     body_rot: FloatArray,
     bead_drag: float,
-    trap_stage: FloatArray,
+    trap_node_fov: FloatArray,
+    stage_node: FloatArray,
     object_kicks: FloatArray,
     tip_kicks: FloatArray,
 ) -> None:
-    """One frame of RK4 substeps (plus thermal kicks when given), state updated in place."""
+    """One frame of RK4 substeps (plus thermal kicks when given), state updated in place.
+
+    Each Runge–Kutta stage sees the traps where they are at its time: the FOV positions and the
+    stage position at the substep's start, middle or end (``trap_node_fov``, ``stage_node``:
+    ``2 n + 1`` nodes ``k Δt/2``), so the traps' travel with the stage is integrated to fourth
+    order like the rest.
+    """
     n_obj = x.shape[0]
+    n_sub = (stage_node.shape[0] - 1) // 2
     k_x = np.zeros((4, n_obj, 2))
     k_th = np.zeros((4, n_obj))
     k_f = np.zeros((4, free.shape[0], 2))
-    for s in range(trap_stage.shape[0]):
-        trap = trap_stage[s]
+    trap = np.empty((trap_node_fov.shape[1], 2))
+    for s in range(n_sub):
         for stage in range(4):
             h = 0.0 if stage == 0 else (dt if stage == 3 else 0.5 * dt)
+            node = 2 * s + (0 if stage == 0 else (2 if stage == 3 else 1))
+            for i in range(trap.shape[0]):
+                trap[i, 0] = trap_node_fov[node, i, 0] + stage_node[node, 0]
+                trap[i, 1] = trap_node_fov[node, i, 1] + stage_node[node, 1]
             prev = max(stage - 1, 0)
             _rigid_rates(
                 x + h * k_x[prev], th + h * k_th[prev], free + h * k_f[prev], tip_object,

@@ -64,8 +64,12 @@ class StageTrajectory:
     ----------
     position_um
         Realised FOV-origin positions at the middle of each substep (quantised when the stage
-        quantises), (n_substeps, 2): the plants hold the traps there over the substep, which
-        makes the traps' travel with the stage second-order accurate in the substep.
+        quantises), (n_substeps, 2): the contact plant holds the traps there over the substep,
+        which makes the traps' travel with the stage second-order accurate in the substep.
+    node_position_um
+        Realised positions at every substep boundary and middle, ``t = k Δt/2`` for
+        ``k = 0 … 2 n_substeps``, (2 n_substeps + 1, 2): the rigid plant's Runge–Kutta stages
+        read the stage there, which keeps its integration fourth-order accurate.
     end_position_um, end_velocity_um_s
         State at the end of the frame (continuous, unquantised), (2,) each.
     hit_limit
@@ -73,6 +77,7 @@ class StageTrajectory:
     """
 
     position_um: FloatArray
+    node_position_um: FloatArray
     end_position_um: FloatArray
     end_velocity_um_s: FloatArray
     hit_limit: bool
@@ -80,8 +85,13 @@ class StageTrajectory:
 
 @functools.lru_cache(maxsize=16)
 def _substep_times(frame_s: float, n_substeps: int) -> FloatArray:
-    """The substep midpoints and the frame's end, (n_substeps + 1,) s (read-only, cached)."""
-    times = np.append((np.arange(n_substeps) + 0.5) * (frame_s / n_substeps), frame_s)
+    """Substep boundaries (even entries) and midpoints (odd entries), ``k Δt/2`` for
+    ``k = 0 … 2 n_substeps``, s (read-only, cached)."""
+    dt = frame_s / n_substeps
+    times = np.empty(2 * n_substeps + 1)
+    times[0::2] = np.arange(n_substeps + 1) * dt
+    times[1::2] = (np.arange(n_substeps) + 0.5) * dt
+    times[-1] = frame_s
     times.setflags(write=False)
     return times
 
@@ -112,7 +122,7 @@ def advance_stage(
     Returns
     -------
     StageTrajectory
-        Positions at the substep midpoints and the end state.
+        Positions at the substep boundaries and midpoints, and the end state.
     """
     times = _substep_times(frame_s, n_substeps)
     position, velocity = stage_response(position_um, velocity_um_s, input_pN, spec, times)
@@ -128,11 +138,12 @@ def advance_stage(
             if outside[:, axis].any():
                 position[first[axis] :, axis] = np.clip(position[first[axis], axis], *limits[axis])
         velocity = np.where(stopped, 0.0, velocity)
-    realised = position[:-1]
+    realised = position
     if spec.quantize:
         realised = np.round(realised / spec.resolution_um) * spec.resolution_um
     return StageTrajectory(
-        position_um=realised,
+        position_um=realised[1::2],
+        node_position_um=realised,
         end_position_um=position[-1].copy(),
         end_velocity_um_s=velocity[-1].copy(),
         hit_limit=hit,
