@@ -18,6 +18,7 @@ from microhands.contact_plant import _contact_transitions
 from microhands.control_kernels import (
     desired_distances_compiled,
     formation_eta,
+    hand_angles_compiled,
     hand_centroids_compiled,
 )
 from microhands.formation import (
@@ -26,6 +27,7 @@ from microhands.formation import (
     formation_terms,
     hand_centroids,
 )
+from microhands.paper_controller import _procrustes_angle
 from microhands.scenario import parse_scenario
 from microhands.simulator import simulate
 from microhands.trap_command import trap_command, trap_command_reference
@@ -142,3 +144,30 @@ def test_contact_transitions_equal_set_reference() -> None:
         assert began.tolist() == sorted(expected - old)
         assert ended.tolist() == sorted(old - expected)
         previous = now
+
+
+def test_hand_angle_kernel_equals_reference() -> None:
+    rng = np.random.default_rng(21)
+    y0, hand = _hands(rng, 7, 4)
+    centroid = hand_centroids(y0, hand, 7)
+    reference = y0 - centroid[hand]
+    turn = rng.uniform(-2.5, 2.5, 7)
+    c, s = np.cos(turn[hand]), np.sin(turn[hand])
+    y = (
+        centroid[hand]
+        + np.stack(
+            [c * reference[:, 0] - s * reference[:, 1], s * reference[:, 0] + c * reference[:, 1]],
+            1,
+        )
+        + rng.normal(0, 0.05, y0.shape)
+    )
+    grasping = rng.random(len(hand)) > 0.2
+    grasping[hand == 3] = False  # a hand with no grasping fingertip: NaN in both
+    expected = _procrustes_angle(
+        (y - hand_centroids(y, hand, 7, grasping)[hand]) * grasping[:, None], reference, hand, 7
+    )
+    found = hand_angles_compiled(y, hand, 7, grasping, reference)
+    np.testing.assert_allclose(found, expected, rtol=1e-13, atol=1e-15)
+    keep = np.arange(7) != 3
+    np.testing.assert_allclose(found[keep], turn[keep], atol=0.05)  # it measures the turn
+    assert np.isnan(found[3])

@@ -106,3 +106,48 @@ def hand_centroids_compiled(
     y = np.ascontiguousarray(y, np.float64)
     keep = np.ones(y.shape[0], dtype=np.bool_) if mask is None else np.asarray(mask, np.bool_)
     return _hand_centroids(y, np.ascontiguousarray(hand, np.int64), int(n_hands), keep)
+
+
+@numba.njit(cache=True)
+def _hand_angles(
+    y: FloatArray, hand: IntArray, n_hands: int, grasping: BoolArray, reference: FloatArray
+) -> FloatArray:
+    centroid = _hand_centroids(y, hand, n_hands, grasping)
+    cross = np.zeros(n_hands)
+    dot = np.zeros(n_hands)
+    for i in range(y.shape[0]):
+        k = hand[i]
+        weight = 1.0 if grasping[i] else 0.0
+        ox = (y[i, 0] - centroid[k, 0]) * weight
+        oy = (y[i, 1] - centroid[k, 1]) * weight
+        cross[k] += reference[i, 0] * oy - reference[i, 1] * ox
+        dot[k] += reference[i, 0] * ox + reference[i, 1] * oy
+    out = np.empty(n_hands)
+    for k in range(n_hands):
+        out[k] = math.atan2(cross[k], dot[k])
+    return out
+
+
+def hand_angles_compiled(
+    y: FloatArray, hand: IntArray, n_hands: int, grasping: BoolArray, reference: FloatArray
+) -> FloatArray:
+    """Rotation of each hand's grasping fingertips about their centroid relative to the
+    reference offsets (a least-squares, Procrustes angle), (H,) rad.
+
+    Parameters
+    ----------
+    y
+        (T, 2) positions of fingertips that all belong to a hand.
+    hand
+        (T,) their hand indices (≥ 0).
+    n_hands
+        H.
+    grasping
+        (T,) which fingertips count.
+    reference
+        (T, 2) each fingertip's offset from its hand's centroid at the start.
+    """
+    return _hand_angles(
+        np.ascontiguousarray(y, np.float64), np.ascontiguousarray(hand, np.int64), int(n_hands),
+        np.ascontiguousarray(grasping, np.bool_), np.ascontiguousarray(reference, np.float64),
+    )  # fmt: skip

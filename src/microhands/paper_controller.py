@@ -70,6 +70,7 @@ from microhands.collision import (
 from microhands.control_kernels import (
     desired_distances_compiled,
     formation_eta,
+    hand_angles_compiled,
     hand_centroids_compiled,
 )
 from microhands.formation import (
@@ -483,6 +484,8 @@ class PaperController:
 
     def _hand_angle(self, y: FloatArray, hand: NDArray[np.int64]) -> FloatArray:
         grasping = ~self._released & ~self._parked
+        if self.config.compiled:
+            return hand_angles_compiled(y, hand, self._n_hands, grasping, self._reference_offsets)
         centroid = self._centroids(y, grasping)
         offsets = (y - centroid[hand]) * grasping[:, None]
         return _procrustes_angle(offsets, self._reference_offsets, hand, self._n_hands)
@@ -495,17 +498,18 @@ class PaperController:
         rate = self._rotation_rate.copy()
         turning = rate != 0.0
         aiming = np.isfinite(self._rotation_target)
-        if aiming.any() or turning.any():
-            fresh = turning & ~np.isfinite(self._rotation_start[:, 0])
-            self._rotation_start[fresh] = np.stack([np.full(fresh.sum(), t), angle[fresh]], 1)
-            target = np.where(
-                aiming,
-                self._rotation_target,
-                self._rotation_start[:, 1] + rate * (t - self._rotation_start[:, 0]),
-            )
-            error = np.angle(np.exp(1j * (target - angle)))
-            feedback = self.config.rotation_gain_per_s * error
-            rate = np.where(aiming, feedback, np.where(turning, rate + feedback, 0.0))
+        if not (aiming.any() or turning.any()):  # no hand is told to turn
+            return np.zeros_like(y)
+        fresh = turning & ~np.isfinite(self._rotation_start[:, 0])
+        self._rotation_start[fresh] = np.stack([np.full(fresh.sum(), t), angle[fresh]], 1)
+        target = np.where(
+            aiming,
+            self._rotation_target,
+            self._rotation_start[:, 1] + rate * (t - self._rotation_start[:, 0]),
+        )
+        error = np.angle(np.exp(1j * (target - angle)))
+        feedback = self.config.rotation_gain_per_s * error
+        rate = np.where(aiming, feedback, np.where(turning, rate + feedback, 0.0))
         limit = self.config.max_rotation_rate_rad_s
         rate = np.clip(rate, -limit, limit)
         if not rate.any():
