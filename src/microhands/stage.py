@@ -27,6 +27,7 @@ def stage_response(
     input_pN: FloatArray,
     spec: StageSpec,
     times_s: FloatArray,
+    decay: FloatArray | None = None,
 ) -> tuple[FloatArray, FloatArray]:
     """Exact state of the stage at ``times_s`` after the start of a constant input.
 
@@ -40,6 +41,8 @@ def stage_response(
         Stage parameters (M, B).
     times_s
         Times ≥ 0, shape (T,).
+    decay
+        ``exp(−t/τ)`` at ``times_s``, (T, 1) or (T, 2), if already known.
 
     Returns
     -------
@@ -50,7 +53,8 @@ def stage_response(
     tau = spec.time_constant_s
     terminal = input_pN / damping
     t = np.asarray(times_s)[:, None]
-    decay = np.exp(-t / tau)
+    if decay is None:
+        decay = np.exp(-t / tau)
     velocity = terminal + (velocity_um_s - terminal) * decay
     position = position_um + terminal * t + (velocity_um_s - terminal) * tau * (1.0 - decay)
     return position, velocity
@@ -96,6 +100,15 @@ def _substep_times(frame_s: float, n_substeps: int) -> FloatArray:
     return times
 
 
+@functools.lru_cache(maxsize=16)
+def _decay(frame_s: float, n_substeps: int, tau_s: tuple[float, ...]) -> FloatArray:
+    """``exp(−t/τ)`` at :func:`_substep_times` for each axis's τ, (2 n_substeps + 1, 1 or 2)
+    (read-only, cached)."""
+    decay = np.exp(-_substep_times(frame_s, n_substeps)[:, None] / np.array(tau_s))
+    decay.setflags(write=False)
+    return decay
+
+
 def advance_stage(
     position_um: FloatArray,
     velocity_um_s: FloatArray,
@@ -125,7 +138,8 @@ def advance_stage(
         Positions at the substep boundaries and midpoints, and the end state.
     """
     times = _substep_times(frame_s, n_substeps)
-    position, velocity = stage_response(position_um, velocity_um_s, input_pN, spec, times)
+    decay = _decay(frame_s, n_substeps, tuple(np.atleast_1d(spec.time_constant_s).tolist()))
+    position, velocity = stage_response(position_um, velocity_um_s, input_pN, spec, times, decay)
     limits = np.asarray(spec.range_um, dtype=float)
     lower, upper = limits[:, 0], limits[:, 1]
     outside = (position < lower) | (position > upper)
