@@ -21,6 +21,7 @@ import subprocess
 import sys
 import tempfile
 import time
+import timeit
 from importlib import resources
 
 import numpy as np
@@ -55,23 +56,20 @@ def _grid_controller(hands: int, fingers: int) -> tuple[PaperController, Measure
         shape=Circle(radius_um=10.0), reference=ReferencePoint(position_um=middle, frame="fov"),
         strengths=1e-4,
     )  # fmt: skip
-    controller = PaperController(
-        PaperControllerConfig(), [region], HoldTrajectory(position_um=(0, 0))
-    )
+    # exp1's r = 8.25 µm: fingertips of neighbouring hands (6.9 µm apart) are collision pairs
+    config = PaperControllerConfig(collision_distance_um=8.25)
+    controller = PaperController(config, [region], HoldTrajectory(position_um=(0, 0)))
     controller.reset(rig, first)
     return controller, first
 
 
-def controller_step_ms(hands: int, fingers: int, repeats: int) -> float:
-    """Median wall time (ms) of one controller step."""
+def controller_step_ms(hands: int, fingers: int, repeats: int) -> tuple[float, int]:
+    """Median wall time (ms) of one controller step (``timeit``, one step per sample), and the
+    number of collision pairs it handled."""
     controller, measurement = _grid_controller(hands, fingers)
-    controller.step(measurement)
-    times = []
-    for _ in range(repeats):
-        start = time.perf_counter()
-        controller.step(measurement)
-        times.append(time.perf_counter() - start)
-    return 1e3 * float(np.median(times))
+    command = controller.step(measurement)
+    times = timeit.repeat(lambda: controller.step(measurement), number=1, repeat=repeats)
+    return 1e3 * float(np.median(times)), int(command.telemetry["collision_pairs"])
 
 
 def exp1_run() -> tuple[float, float]:
@@ -143,8 +141,10 @@ def main() -> None:
     print(f"{'benchmark':44s} {'median':>12s}")
     for hands, fingers in ((2, 4), (10, 5), (100, 5), (1000, 5)):
         repeats = args.repeats if hands < 1000 else max(5, args.repeats // 3)
-        ms = controller_step_ms(hands, fingers, repeats)
-        print(f"{f'controller step, {hands} × {fingers}':44s} {ms:9.3f} ms")
+        ms, pairs = controller_step_ms(hands, fingers, repeats)
+        per_tip = 1e3 * ms / (hands * fingers)
+        label = f"controller step, {hands} × {fingers}"
+        print(f"{label:44s} {ms:9.3f} ms  ({per_tip:.1f} µs per fingertip, {pairs} pairs)")
     walls = [exp1_run() for _ in range(3)]
     wall = float(np.median([w for w, _ in walls]))
     simulated = walls[0][1]

@@ -14,8 +14,10 @@ from importlib import resources
 import numpy as np
 import pytest
 
+from microhands.collision import avoidance_terms, collision_pairs
 from microhands.contact_plant import _contact_transitions
 from microhands.control_kernels import (
+    avoidance_compiled,
     desired_distances_compiled,
     formation_eta,
     hand_angles_compiled,
@@ -171,3 +173,29 @@ def test_hand_angle_kernel_equals_reference() -> None:
     keep = np.arange(7) != 3
     np.testing.assert_allclose(found[keep], turn[keep], atol=0.05)  # it measures the turn
     assert np.isnan(found[3])
+
+
+@pytest.mark.parametrize("guard", [math.nan, 0.8])
+def test_avoidance_kernel_equals_reference(guard: float) -> None:
+    rng = np.random.default_rng(31)
+    y, hand = _hands(rng, 30, 5)
+    r = 8.25
+    pairs = collision_pairs(y, hand, r)
+    assert len(pairs) > 20
+    rows = rng.normal(0, 1.0, (30, 2))
+    rows[3] = 0.0  # a hand inside its region: w = 0 for its pairs unless the other moves
+    rows[7] = rows[8] = 0.0  # both hands of a pair inside: degenerate, θ_prev is kept
+    theta_prev = rng.uniform(-1.5, 1.5, len(pairs))
+    # a pair with w parallel to ψ (the b = 0 branch of (55))
+    i, j = pairs[0]
+    rows[hand[i]] = rows[hand[j]] + 0.7 * (y[i] - y[j])
+    expected = avoidance_terms(y, pairs, hand, rows, theta_prev, r, 4, 10.0, guard)
+    found = avoidance_compiled(y, pairs, hand, rows, theta_prev, r, 4, 10.0, guard)
+    np.testing.assert_allclose(found[0], expected[0], rtol=1e-12, atol=1e-14)
+    scale = np.abs(expected[1]).max()
+    assert scale > 0
+    np.testing.assert_allclose(found[1], expected[1], rtol=1e-12, atol=1e-12 * scale)
+    assert found[2] == expected[2]
+    assert abs(abs(found[0][0]) - np.pi / 2) < 1e-12  # the parallel pair took ±π/2
+    if not math.isnan(guard):
+        assert found[2] > 0

@@ -286,3 +286,36 @@ class PairAngles:
         return PairAngles(
             n_fingertips=self.n_fingertips, keys=keys[order], angles=theta[order].copy()
         )
+
+
+def avoidance_terms(
+    y: ArrayLike,
+    pairs: IntArray,
+    hand: ArrayLike,
+    hand_rows: ArrayLike,
+    theta_prev: ArrayLike,
+    r_um: float,
+    beta: int,
+    strength: float,
+    guard_fraction: float,
+) -> tuple[FloatArray, FloatArray, int]:
+    """Collision avoidance (26)–(30) with the angles of (55): the plain reference composition.
+
+    :func:`collision_terms`, :func:`bracket_rows`, :func:`adaptive_rotation`, the optional guard
+    (pairs closer than ``guard_fraction · r`` pushed straight apart; NaN: none) and :func:`rho`.
+    :func:`microhands.control_kernels.avoidance_compiled` is the same in one compiled pass.
+
+    Returns
+    -------
+    theta, rho, n_guarded
+        (P,) angles of (55) (before the guard), (F, 2) ρ of (29), number of guarded pairs.
+    """
+    y = np.asarray(y, dtype=float)
+    collision = collision_terms(y, pairs, r_um, beta, strength)
+    theta = adaptive_rotation(bracket_rows(pairs, hand, hand_rows), collision.psi, theta_prev)
+    applied, guarded = theta, np.zeros(len(pairs), dtype=bool)
+    if not np.isnan(guard_fraction):
+        gap = np.linalg.norm(y[pairs[:, 0]] - y[pairs[:, 1]], axis=1)
+        guarded = gap < guard_fraction * r_um
+        applied = np.where(guarded, 0.0, theta)
+    return theta, rho(pairs, collision.psi, applied, strength, len(y)), int(guarded.sum())

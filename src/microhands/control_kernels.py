@@ -151,3 +151,113 @@ def hand_angles_compiled(
         np.ascontiguousarray(y, np.float64), np.ascontiguousarray(hand, np.int64), int(n_hands),
         np.ascontiguousarray(grasping, np.bool_), np.ascontiguousarray(reference, np.float64),
     )  # fmt: skip
+
+
+_DEGENERATE = 1e-300  # as in microhands.collision
+_PARALLEL = 1e-14
+
+
+@numba.njit(cache=True)
+def _wrapped(angle: float) -> float:
+    return (angle + math.pi) % (2 * math.pi) - math.pi
+
+
+@numba.njit(cache=True)
+def _avoidance(
+    y: FloatArray,
+    pairs: IntArray,
+    hand: IntArray,
+    hand_rows: FloatArray,
+    theta_prev: FloatArray,
+    r: float,
+    beta: int,
+    strength: float,
+    guard_fraction: float,
+) -> tuple[FloatArray, FloatArray, int]:
+    n_pairs = pairs.shape[0]
+    theta = np.empty(n_pairs)
+    force = np.empty((n_pairs, 2))
+    guarded = 0
+    power = float(beta - 1)
+    for p in range(n_pairs):
+        i, j = pairs[p, 0], pairs[p, 1]
+        dx = y[i, 0] - y[j, 0]
+        dy = y[i, 1] - y[j, 1]
+        g = r * r - (dx * dx + dy * dy)
+        scale = -2.0 * max(g, 0.0) ** power
+        psi_x, psi_y = scale * dx, scale * dy  # ψ of (28)
+        w_x = hand_rows[hand[i], 0] - hand_rows[hand[j], 0]  # row of (55)
+        w_y = hand_rows[hand[i], 1] - hand_rows[hand[j], 1]
+        norm_w = math.hypot(w_x, w_y)
+        norm_psi = math.hypot(psi_x, psi_y)
+        angle = theta_prev[p]
+        if not (norm_w < _DEGENERATE or norm_psi < _DEGENERATE):
+            uw_x, uw_y = w_x / norm_w, w_y / norm_w
+            up_x, up_y = psi_x / norm_psi, psi_y / norm_psi
+            a = uw_x * up_x + uw_y * up_y
+            b = uw_x * up_y - uw_y * up_x
+            if abs(b) < _PARALLEL:
+                up = abs(_wrapped(math.pi / 2 - angle))
+                down = abs(_wrapped(-math.pi / 2 - angle))
+                angle = -math.pi / 2 if down < up else math.pi / 2
+            else:
+                angle = math.atan(-a / b)
+        theta[p] = angle
+        if not math.isnan(guard_fraction) and math.sqrt(dx * dx + dy * dy) < guard_fraction * r:
+            angle = 0.0  # pushed straight apart
+            guarded += 1
+        c, s = math.cos(angle), math.sin(angle)
+        force[p, 0] = strength * (c * psi_x + s * psi_y)
+        force[p, 1] = strength * (-s * psi_x + c * psi_y)
+    rho = np.zeros((y.shape[0], 2))
+    for p in range(n_pairs):  # the i sides first, then the j sides, as bincount adds them
+        rho[pairs[p, 0], 0] += force[p, 0]
+        rho[pairs[p, 0], 1] += force[p, 1]
+    for p in range(n_pairs):
+        rho[pairs[p, 1], 0] += -force[p, 0]
+        rho[pairs[p, 1], 1] += -force[p, 1]
+    return theta, rho, guarded
+
+
+def avoidance_compiled(
+    y: FloatArray,
+    pairs: IntArray,
+    hand: IntArray,
+    hand_rows: FloatArray,
+    theta_prev: FloatArray,
+    r_um: float,
+    beta: int,
+    strength: float,
+    guard_fraction: float,
+) -> tuple[FloatArray, FloatArray, int]:
+    """Collision avoidance (26)–(30) with the angles of (55), in one pass over the pairs.
+
+    Parameters
+    ----------
+    y
+        (F, 2) fingertip positions.
+    pairs
+        (P, 2) collision pairs (:func:`~microhands.collision.collision_pairs`).
+    hand
+        (F,) hand indices.
+    hand_rows
+        (H, 2) ``Δξ_kᵀΛ_k`` of each hand.
+    theta_prev
+        (P,) the pairs' angles at the previous step.
+    r_um, beta, strength
+        r, β and λ of (26)–(29).
+    guard_fraction
+        Pairs closer than this fraction of r are pushed straight apart (NaN: no guard).
+
+    Returns
+    -------
+    theta, rho, n_guarded
+        (P,) angles of (55) (before the guard), (F, 2) ρ of (29), number of guarded pairs.
+    """
+    theta, rho, guarded = _avoidance(
+        np.ascontiguousarray(y, np.float64), np.ascontiguousarray(pairs, np.int64),
+        np.ascontiguousarray(hand, np.int64), np.ascontiguousarray(hand_rows, np.float64),
+        np.ascontiguousarray(theta_prev, np.float64), float(r_um), int(beta), float(strength),
+        float(guard_fraction),
+    )  # fmt: skip
+    return theta, rho, int(guarded)

@@ -59,15 +59,9 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
-from microhands.collision import (
-    PairAngles,
-    adaptive_rotation,
-    bracket_rows,
-    collision_pairs,
-    collision_terms,
-    rho,
-)
+from microhands.collision import PairAngles, avoidance_terms, collision_pairs
 from microhands.control_kernels import (
+    avoidance_compiled,
     desired_distances_compiled,
     formation_eta,
     hand_angles_compiled,
@@ -460,20 +454,14 @@ class PaperController:
         if len(pairs) == 0:
             self._angles = PairAngles.empty(len(y))
             return np.zeros_like(y), 0, 0
-        collision = collision_terms(
-            y, pairs, cfg.collision_distance_um, cfg.collision_beta, cfg.collision_strength
-        )
         weighted = s_inv * self.nominal_omega * s_inv * xi  # Λ_k Δξ_k, Λ = S⁻¹ Ω S⁻ᵀ
-        w = bracket_rows(pairs, hand, weighted)
-        theta = adaptive_rotation(w, collision.psi, self._angles.previous(pairs))
+        terms = avoidance_compiled if cfg.compiled else avoidance_terms
+        theta, avoidance, n_guarded = terms(
+            y, pairs, hand, weighted, self._angles.previous(pairs), cfg.collision_distance_um,
+            cfg.collision_beta, cfg.collision_strength, _limit(cfg.collision_guard_fraction),
+        )  # fmt: skip
         self._angles = self._angles.updated(pairs, theta)
-        guarded = np.zeros(len(pairs), dtype=bool)
-        if cfg.collision_guard_fraction is not None:
-            gap = np.linalg.norm(y[pairs[:, 0]] - y[pairs[:, 1]], axis=1)
-            guarded = gap < cfg.collision_guard_fraction * cfg.collision_distance_um
-            theta = np.where(guarded, 0.0, theta)
-        avoidance = rho(pairs, collision.psi, theta, cfg.collision_strength, len(y))
-        return avoidance, len(pairs), int(guarded.sum())
+        return avoidance, len(pairs), n_guarded
 
     def _desired_distances(self) -> FloatArray:
         """``D_ij = ‖S_ij Δy_ij0‖`` of (16)."""
