@@ -423,18 +423,14 @@ def reference_run(scenario: Scenario, setup: SimulationSetup) -> Run:
 
 def loosest_matching(
     scenario: Scenario, setup: SimulationSetup, reference: Run, target_um: float, method: str
-) -> tuple[float, Run, list[tuple[float, float]]]:
+) -> tuple[float | None, Run | None, list[tuple[float, float]]]:
     """The loosest of :data:`CANDIDATE_RTOLS` whose error is at most ``target_um``.
 
     Returns
     -------
     tuple
-        That rtol, its run, and the (rtol, error) pairs tried.
-
-    Raises
-    ------
-    RuntimeError
-        When no candidate is accurate enough.
+        That rtol and its run (both None when no candidate is accurate enough), and the
+        (rtol, error) pairs tried.
     """
     tried = []
     for rtol in CANDIDATE_RTOLS:
@@ -443,7 +439,7 @@ def loosest_matching(
         tried.append((rtol, error))
         if error <= target_um:
             return rtol, run, tried
-    raise RuntimeError(f"{method}: no rtol down to {CANDIDATE_RTOLS[-1]:g} reaches {target_um:g}")
+    return None, None, tried
 
 
 def peer_comparison(repeats: int = 3, duration_s: float | None = None) -> dict[str, Any]:
@@ -463,7 +459,8 @@ def peer_comparison(repeats: int = 3, duration_s: float | None = None) -> dict[s
         ``simulated_s`` and ``frame_s``; ``reference`` (method, rtol); ``microhands``: ``substeps``,
         ``error_um``, medians ``wall_s`` and ``controller_s``; ``peers``: method → ``rtol``
         (loosest matching), ``error_um``, ``rhs_evaluations``, ``scan`` (the (rtol, error)
-        pairs tried, loosest first), medians ``wall_s`` and ``controller_s``; ``method``, the
+        pairs tried, loosest first), medians ``wall_s`` and ``controller_s``; ``unreached``:
+        method → its scan, for methods no candidate rtol makes as accurate; ``method``, the
         fastest peer; ``ratio``, its wall time over microhands'; ``integration_ratio``, the same
         with each run's controller time taken out.
     """
@@ -480,8 +477,12 @@ def peer_comparison(repeats: int = 3, duration_s: float | None = None) -> dict[s
     first = ours()
     target = max_position_error(first, reference)
     peers: dict[str, dict[str, Any]] = {}
+    unreached: dict[str, list[tuple[float, float]]] = {}
     for method in CANDIDATE_METHODS:
         rtol, run, tried = loosest_matching(scenario, setup, reference, target, method)
+        if rtol is None or run is None:  # this method cannot reach microhands' accuracy
+            unreached[method] = tried
+            continue
         peers[method] = {
             "rtol": rtol,
             "error_um": max_position_error(run, reference),
@@ -512,6 +513,7 @@ def peer_comparison(repeats: int = 3, duration_s: float | None = None) -> dict[s
         "reference": (REFERENCE_METHOD, REFERENCE_RTOL),
         "microhands": microhands,
         "peers": peers,
+        "unreached": unreached,
         "method": fastest,
         "ratio": peers[fastest]["wall_s"] / microhands["wall_s"],
         "integration_ratio": peers[fastest]["integration_s"] / microhands["integration_s"],
@@ -551,9 +553,12 @@ def main() -> None:
     print("distance of an object from its reference position over the run")
     print(f"microhands rigid plant: {figures['microhands']['error_um']:.2e} µm")
     print(f"{'method':8s} {'rtol':>9s} {'error (µm)':>12s}")
-    for name, peer in figures["peers"].items():
-        for r, error in peer["scan"]:
+    scans = {name: peer["scan"] for name, peer in figures["peers"].items()}
+    for name, scan in {**scans, **figures["unreached"]}.items():
+        for r, error in scan:
             print(f"{name:8s} {r:9.1e} {error:12.2e}")
+    for name in figures["unreached"]:
+        print(f"{name}: no rtol down to {CANDIDATE_RTOLS[-1]:g} is as accurate as microhands")
     frames = round(figures["simulated_s"] / figures["frame_s"])
     for name, peer in figures["peers"].items():
         per_frame = peer["rhs_evaluations"] / frames
