@@ -1,6 +1,6 @@
 """The ``microhands`` command line: ``validate``, ``run`` and ``plot`` scenario files,
 ``reproduce`` the paper's experiments, ``check-physics``, ``detect`` beads and objects in a TIFF
-stack.
+stack, ``scenario grid`` (write a many-hands gather scenario).
 
 Bad input of any kind (see :mod:`microhands.scenario`) prints one line ``error: <message>`` to
 stderr and exits with code 2 before anything is written; a run that fails while it runs
@@ -37,6 +37,11 @@ app = typer.Typer(
     add_completion=False,
     no_args_is_help=True,
 )
+
+scenario_app = typer.Typer(
+    help="Write generated scenario files.", no_args_is_help=True, add_completion=False
+)
+app.add_typer(scenario_app, name="scenario")
 
 ScenarioFile = Annotated[Path, typer.Argument(help="Scenario YAML file.", show_default=False)]
 
@@ -346,6 +351,52 @@ def detect(
     typer.echo(
         f"wrote {out} ({len(tracks)} frames, {tracker.n_fingertips} fingertips, "
         f"{tracker.n_objects} objects, {lost} identities lost)"
+    )
+
+
+@scenario_app.command("grid")
+def scenario_grid(
+    out: Annotated[Path, typer.Option("--out", "-o", help="Scenario file to write (YAML).")],
+    hands: Annotated[int, typer.Option(help="Number of hands (and objects), >= 1.")],
+    fingers: Annotated[int, typer.Option(help="Fingertips per hand (3 to 8).")] = 4,
+    spacing_um: Annotated[
+        float, typer.Option(help="Grid spacing in µm; neighbours' fingertips start >= 1.5 r apart.")
+    ] = 30.0,
+    seed: Annotated[int, typer.Option(help="Seed of the run's noise, >= 0.")] = 1,
+    duration_s: Annotated[
+        float | None,
+        typer.Option(help="Simulated time in s (default: from the longest way to the region)."),
+    ] = None,
+) -> None:
+    """Write a gather scenario: N caged objects on a square grid, one circle to enter.
+
+    The circle holds the N hands at packing fraction 0.5; every number and its reason is in the
+    file's comments (see microhands.scenario.grid).
+    """
+    from microhands.scenario import parse_scenario
+    from microhands.scenario.grid import grid_scenario_yaml
+
+    if seed < 0:
+        _fail(f"--seed: must be >= 0 (got {seed})")
+    if out.is_dir():
+        _fail(f"--out {out}: is a directory")
+    if not out.parent.is_dir():
+        _fail(f"--out {out}: output directory {out.parent} does not exist")
+    try:
+        text = grid_scenario_yaml(hands, fingers, spacing_um, seed=seed, duration_s=duration_s)
+        scenario = parse_scenario(text, source=str(out))
+        scenario.to_setup()
+    except (ValueError, ScenarioError) as error:
+        _fail(str(error))
+    from microhands.atomic import write_atomically
+
+    try:
+        write_atomically(out, lambda name: Path(name).write_text(text, encoding="utf-8"))
+    except OSError as error:
+        _fail(f"cannot write {out}: {error.strerror or error}", RUN_FAILED)
+    typer.echo(
+        f"wrote {out} ({hands} hands of {fingers} fingertips, "
+        f"{scenario.timing.duration_s:g} s simulated)"
     )
 
 
