@@ -80,6 +80,7 @@ controller:
   max_trap_offset_um: 2.0
   max_trap_speed_um_s: 20
   sampled_data: false
+  compiled: false
   stage: {sigma_per_s: 2, K_s: [0.7, 0.8], L_s: [1.0e-4, 2.0e-4, 3.0e-4, 4.0e-4],
           initial_estimate: [0.2, 0.3, 2, 3]}
   regions:
@@ -118,6 +119,7 @@ EXPECTED_FULL = PaperControllerConfig(
     max_trap_offset_um=2.0,
     max_trap_speed_um_s=20.0,
     sampled_data=False,
+    compiled=False,
     stage=StageGains(
         sigma_per_s=2.0,
         K_s=(0.7, 0.8),

@@ -214,6 +214,7 @@ class PaperControllerSection(_ControllerSection):
     max_trap_offset_um: Positive | None = _default(PaperControllerConfig, "max_trap_offset_um")
     max_trap_speed_um_s: Positive | None = _default(PaperControllerConfig, "max_trap_speed_um_s")
     sampled_data: bool = _default(PaperControllerConfig, "sampled_data")
+    compiled: bool = _default(PaperControllerConfig, "compiled")
     stage: StageGainsSection = Field(default_factory=StageGainsSection)
     region: RegionSection | None = None
     regions: Annotated[list[RegionSection], Field(min_length=1)] | None = None
