@@ -27,9 +27,6 @@ class Actuation:
 
     Attributes
     ----------
-    trap_stage_um
-        Trap centres in the stage frame over each substep, (n_substeps, F, 2): the FOV position
-        at the substep's start carried by the stage position at its middle.
     trap_node_fov_um
         Trap centres in the FOV frame at every substep boundary and middle (``t = k Δt/2``),
         (2 n_substeps + 1, F, 2).
@@ -41,11 +38,16 @@ class Actuation:
         Limits reached while actuating.
     """
 
-    trap_stage_um: FloatArray
     trap_node_fov_um: FloatArray
     stage_position_um: FloatArray
     stage_node_um: FloatArray
     events: list[Event]
+
+    @property
+    def trap_stage_um(self) -> FloatArray:
+        """Trap centres in the stage frame over each substep, (n_substeps, F, 2): the FOV
+        position at the substep's start carried by the stage position at its middle."""
+        return self.trap_node_fov_um[:-1:2] + self.stage_position_um[:, None, :]
 
 
 class Actuators:
@@ -100,7 +102,6 @@ class Actuators:
         start = self.trap_fov_um
         if limit is None:  # the device jumps to the command (zero-order hold)
             nodes = np.broadcast_to(clamped, (2 * n + 1, *clamped.shape))
-            traps = nodes[: 2 * n : 2]
         else:
             dt = self._frame_s / n
             elapsed = np.empty(2 * n + 1)  # substep boundaries and midpoints
@@ -113,7 +114,7 @@ class Actuators:
                 offset, distance[:, None], out=np.zeros_like(offset), where=distance[:, None] > 0
             )
             nodes = start[None] + travelled[..., None] * direction[None]
-            traps, clamped = nodes[: 2 * n : 2], nodes[-1]
+            clamped = nodes[-1]
         self.trap_fov_um = np.array(clamped)
         stage = advance_stage(
             self.stage_position_um,
@@ -128,9 +129,7 @@ class Actuators:
         if stage.hit_limit and not self._at_limit:
             events.append(Event(time_s=time_s, kind="stage_limit", value=float("nan")))
         self._at_limit = stage.hit_limit
-        trap_stage = traps + stage.position_um[:, None, :]
         return Actuation(
-            trap_stage_um=np.ascontiguousarray(trap_stage),
             trap_node_fov_um=nodes,
             stage_position_um=stage.position_um,
             stage_node_um=stage.node_position_um,

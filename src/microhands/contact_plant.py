@@ -52,7 +52,8 @@ def _advance_substeps(
     angle: FloatArray,
     semi_axes: FloatArray,
     mobility: FloatArray,
-    trap_stage: FloatArray,
+    trap_node_fov: FloatArray,
+    stage_middle: FloatArray,
     stiffness: FloatArray,
     trap_width: FloatArray,
     gaussian: bool,
@@ -66,15 +67,19 @@ def _advance_substeps(
     impulse: FloatArray,
     max_trap_distance: FloatArray,
 ) -> tuple[int, float]:
-    """Substeps ``start`` … until the frame ends or the Verlet list must be rebuilt."""
-    n_sub = trap_stage.shape[0]
-    n_tips = trap_stage.shape[1]
+    """Substeps ``start`` … until the frame ends or the Verlet list must be rebuilt.
+
+    Over substep s the traps sit at their FOV position at the substep's start,
+    ``trap_node_fov[2 s]``, carried by the stage position at its middle, ``stage_middle[s]``.
+    """
+    n_sub = stage_middle.shape[0]
+    n_tips = trap_node_fov.shape[1]
     n_bodies = position.shape[0]
     worst = -math.inf
     for s in range(start, n_sub):
         for i in range(n_tips):
-            dx = trap_stage[s, i, 0] - position[i, 0]
-            dy = trap_stage[s, i, 1] - position[i, 1]
+            dx = (trap_node_fov[2 * s, i, 0] + stage_middle[s, 0]) - position[i, 0]
+            dy = (trap_node_fov[2 * s, i, 1] + stage_middle[s, 1]) - position[i, 1]
             gain = stiffness[i] * mobility[i, 0] * dt
             if gaussian:
                 gain *= math.exp(-0.5 * (dx * dx + dy * dy) / (trap_width[i] * trap_width[i]))
@@ -99,8 +104,8 @@ def _advance_substeps(
         if left > worst:
             worst = left
         for i in range(n_tips):
-            dx = trap_stage[s, i, 0] - position[i, 0]
-            dy = trap_stage[s, i, 1] - position[i, 1]
+            dx = (trap_node_fov[2 * s, i, 0] + stage_middle[s, 0]) - position[i, 0]
+            dy = (trap_node_fov[2 * s, i, 1] + stage_middle[s, 1]) - position[i, 1]
             d = math.sqrt(dx * dx + dy * dy)
             if d > max_trap_distance[i]:
                 max_trap_distance[i] = d
@@ -254,7 +259,8 @@ class ContactPlant:
                 self._pairs = self._candidate_pairs()
             done, left = _advance_substeps(
                 done, self._dt, self.position_um, self.angle_rad, self._semi_axes, self._mobility,
-                actuation.trap_stage_um, self.stiffness_pN_per_um, self._trap_width,
+                actuation.trap_node_fov_um, actuation.stage_position_um, self.stiffness_pN_per_um,
+                self._trap_width,
                 self._gaussian, self._brownian, kicks, self._kick_std, self._pairs,
                 self.position_um.copy(), 0.5 * VERLET_SKIN_um, self._tolerance, impulse,
                 max_distance,
@@ -263,7 +269,8 @@ class ContactPlant:
         self._pairs = self._candidate_pairs()
         end_time = time_s + self._frame_s
         events = actuation.events
-        events += self._escape_events(actuation.trap_stage_um[-1], max_distance, end_time)
+        last_trap = actuation.trap_node_fov_um[-3] + actuation.stage_position_um[-1]
+        events += self._escape_events(last_trap, max_distance, end_time)
         events += self._contact_events(end_time)
         if worst > self._tolerance:
             events.append(Event(time_s=end_time, kind="contact_unresolved", value=worst))
