@@ -14,6 +14,7 @@ from importlib import resources
 import numpy as np
 import pytest
 
+from microhands import contact_plant
 from microhands.collision import avoidance_terms, collision_pairs
 from microhands.contact_plant import _contact_transitions
 from microhands.control_kernels import (
@@ -31,6 +32,7 @@ from microhands.formation import (
 )
 from microhands.paper_controller import _procrustes_angle
 from microhands.scenario import parse_scenario
+from microhands.scenario.grid import grid_scenario_yaml
 from microhands.simulator import simulate
 from microhands.trap_command import trap_command, trap_command_reference
 
@@ -199,3 +201,20 @@ def test_avoidance_kernel_equals_reference(guard: float) -> None:
     assert abs(abs(found[0][0]) - np.pi / 2) < 1e-12  # the parallel pair took ±π/2
     if not math.isnan(guard):
         assert found[2] > 0
+
+
+def test_prefetched_thermal_noise_gives_the_same_run(monkeypatch: pytest.MonkeyPatch) -> None:
+    """16 hands (80 bodies, 21,840 numbers a frame): the next frame's noise drawn on a second
+    thread gives the run drawn in line, bit for bit."""
+    scenario = parse_scenario(grid_scenario_yaml(16, 4))
+    setup = scenario.to_setup()
+    setup = dataclasses.replace(setup, timing=dataclasses.replace(setup.timing, duration_s=0.3))
+    assert setup.rig.brownian
+    runs = []
+    for threshold in (10**12, 1):
+        monkeypatch.setattr(contact_plant, "PREFETCH_KICKS_FROM", threshold)
+        runs.append(simulate(setup, scenario.make_controller(setup)))
+    inline, prefetched = runs
+    for key in ("y", "x", "theta"):
+        np.testing.assert_array_equal(prefetched.series[key], inline.series[key])
+    assert not np.array_equal(inline.series["y"][-1], inline.series["y"][0])

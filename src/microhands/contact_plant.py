@@ -19,6 +19,7 @@ compiled call.
 from __future__ import annotations
 
 import math
+from concurrent.futures import Future, ThreadPoolExecutor
 
 import numba
 import numpy as np
@@ -42,9 +43,11 @@ CONTACT_END_GAP_um = 0.1
 """A pair in contact is reported apart when its gap opens beyond this."""
 MAX_CONTACT_SWEEPS = 200
 """Cap on Gauss–Seidel sweeps of the contact solver per substep."""
+PREFETCH_KICKS_FROM = 20_000
+"""Thermal-noise numbers per frame from which the next frame's are drawn on a second thread."""
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _advance_substeps(
     start: int,
     dt: float,
@@ -175,6 +178,8 @@ class ContactPlant:
         rig, layout = setup.rig, setup.layout
         medium = rig.medium
         self._rng = rng
+        self._next_kicks: Future[FloatArray] | None = None
+        self._prefetch: ThreadPoolExecutor | None = None
         self._brownian = rig.brownian
         self._gaussian = rig.trap.profile == "gaussian"
         self._tolerance = rig.contact_tolerance_um
@@ -235,6 +240,27 @@ class ContactPlant:
         """Actual trap centres in the FOV frame, (F, 2)."""
         return self._actuators.trap_fov_um.copy()
 
+    def _thermal_kicks(self, n_bodies: int) -> FloatArray:
+        """This frame's standard normal numbers, (n_substeps, bodies, 3) (empty without noise).
+
+        From :data:`PREFETCH_KICKS_FROM` numbers a frame on, the next frame's are drawn on a
+        second thread while this frame is integrated and the controller runs (NumPy releases the
+        GIL while it fills an array). The draws are the same calls on the same generator in the
+        same order, so the numbers, hence the results, are the same as drawn in line.
+        """
+        if not self._brownian:
+            return np.zeros((0, n_bodies, 3))
+        shape = (self.n_substeps, n_bodies, 3)
+        if math.prod(shape) < PREFETCH_KICKS_FROM:
+            return self._rng.standard_normal(shape)
+        if self._next_kicks is None:
+            self._prefetch = ThreadPoolExecutor(1, thread_name_prefix="microhands-kicks")
+            kicks = self._rng.standard_normal(shape)
+        else:
+            kicks = self._next_kicks.result()
+        self._next_kicks = self._prefetch.submit(self._rng.standard_normal, shape)
+        return kicks
+
     def _candidate_pairs(self) -> NDArray[np.int64]:
         if self.position_um.shape[0] < 2:
             return np.zeros((0, 2), dtype=np.int64)
@@ -245,11 +271,7 @@ class ContactPlant:
         """Hold ``command`` for one frame starting at ``time_s``; return forces and events."""
         actuation = self._actuators.actuate(command, time_s)
         n_bodies = self.position_um.shape[0]
-        kicks = (
-            self._rng.standard_normal((self.n_substeps, n_bodies, 3))
-            if self._brownian
-            else np.zeros((0, n_bodies, 3))
-        )
+        kicks = self._thermal_kicks(n_bodies)
         impulse = np.zeros((n_bodies, 3))
         max_distance = np.zeros(self.n_fingertips)
         worst = -math.inf
