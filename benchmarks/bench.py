@@ -1,20 +1,28 @@
-"""Benchmarks of microhands (issue 6, first part): controller step and full-physics run.
+"""Benchmarks of microhands (issue 6): controller step, full-physics runs, solve_ivp peer, memory.
 
 Usage::
 
     python benchmarks/bench.py [--repeats 30]
 
-Prints one table with the machine described: median wall time of one step of the paper's
-controller (every term, collision search included) for hands × fingertips = 2 × 4, 10 × 5,
-100 × 5, 1000 × 5, and one run of exp1 in the full contact + Brownian plant (wall time,
-real-time factor, with the numba compile time measured separately in a fresh process), and
-exp1 in the rigid-grasp plant against the same closed loop written with solve_ivp at equal
-accuracy (:mod:`peer_solve_ivp`).
-"""
+Prints one table with the machine described (medians of repeated runs; ``timeit`` for the
+controller step):
+
+* one step of the paper's controller (every term; collision search and active collision pairs
+  included) for hands × fingertips = 2 × 4, 10 × 5, 100 × 5, 1000 × 5;
+* exp1 in the full contact + Brownian plant: wall time and real-time factor, with the numba
+  compile time of a first run measured separately in a fresh process with an empty cache;
+* the 100-hand gather of ``microhands scenario grid --hands 100`` in the same plant: wall time,
+  real-time factor, and whether it succeeded (``microhands.experiments.gather``);
+* exp1 in the rigid-grasp plant against the same closed loop written with solve_ivp at equal
+  accuracy (:mod:`peer_solve_ivp`), as a ratio;
+* peak memory of long exp1 runs with and without decimated recording.
+
+About 12 minutes on the 2-core development machine."""
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import os
 import platform
 import subprocess
@@ -27,10 +35,12 @@ from importlib import resources
 import numpy as np
 from peer_solve_ivp import peer_comparison, table_rows
 
+from microhands.experiments.gather import GatherOutcome, measure_gather
 from microhands.interface import Measurement, RigDescription
 from microhands.paper_controller import PaperController, PaperControllerConfig
 from microhands.regions import Circle, DynamicRegion, ReferencePoint
 from microhands.scenario import parse_scenario
+from microhands.scenario.grid import grid_scenario_yaml
 from microhands.simulator import simulate
 from microhands.stage_control import HoldTrajectory
 
@@ -86,6 +96,7 @@ _MEMORY_RUN = """
 import dataclasses, resource, sys
 from importlib import resources
 from microhands.scenario import parse_scenario
+from microhands.scenario.grid import grid_scenario_yaml
 from microhands.simulator import simulate
 duration, every = float(sys.argv[1]), int(sys.argv[2])
 text = (resources.files("microhands") / "scenarios" / "exp1.yaml").read_text()
@@ -109,6 +120,18 @@ def peak_memory_mib(duration_s: float, record_every: int) -> tuple[float, float,
                          capture_output=True, text=True, check=True)  # fmt: skip
     peak, growth, stored = (float(v) for v in out.stdout.split())
     return peak, growth, stored
+
+
+def gather_run(hands: int) -> tuple[float, float, GatherOutcome]:
+    """(wall time s, simulated s, outcome) of the ``hands``-hand gather of
+    ``microhands scenario grid`` in the contact + Brownian plant (recording 1 frame in 5)."""
+    scenario = parse_scenario(grid_scenario_yaml(hands))
+    setup = scenario.to_setup()
+    setup = dataclasses.replace(setup, timing=dataclasses.replace(setup.timing, record_every=5))
+    start = time.perf_counter()
+    result = simulate(setup, scenario.make_controller(setup))
+    wall = time.perf_counter() - start
+    return wall, setup.timing.duration_s, measure_gather(result)
 
 
 def compile_time_s() -> float:
@@ -151,6 +174,17 @@ def main() -> None:
     print(f"{'exp1, contact + Brownian plant, wall time':44s} {wall:9.2f} s")
     print(f"{'exp1 real-time factor (simulated s / wall s)':44s} {simulated / wall:9.2f} ×")
     print(f"{'numba compile time of a first run':44s} {compile_time_s():9.2f} s")
+    gathers = [gather_run(100) for _ in range(3)]
+    wall = float(np.median([w for w, _, _ in gathers]))
+    simulated, outcome = gathers[0][1], gathers[0][2]
+    print(f"{f'100-hand gather, {simulated:g} s simulated, wall':44s} {wall:9.2f} s")
+    print(f"{'100-hand gather real-time factor':44s} {simulated / wall:9.2f} ×")
+    print(
+        f"{'  all inside from / closest fingertips':44s} {outcome.all_inside_s:7.2f} s  "
+        f"{outcome.closest_fingertips_um:.3f} µm (r = {outcome.collision_distance_um} µm)"
+    )
+    print(f"{'  escapes, cross-hand contacts, success':44s} {outcome.escapes}, "
+          f"{outcome.cross_hand_contacts}, {all(g[2].success for g in gathers)}")  # fmt: skip
     for label, value in table_rows(peer_comparison(repeats=3)):
         print(f"{label:44s} {value}")
     for duration, every in ((20.0, 1), (200.0, 1), (200.0, 21)):
