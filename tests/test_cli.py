@@ -277,3 +277,16 @@ def test_real_process_prints_one_line_and_exit_code_2(
     (line,) = process.stderr.splitlines()
     assert line.startswith(f"error: {path}: ") and expected in line
     assert list(out_dir.iterdir()) == []
+
+
+def test_python_dash_m_runs_the_same_command_line(tmp_path) -> None:
+    import subprocess
+    import sys
+
+    done = subprocess.run(
+        [sys.executable, "-m", "microhands", "scenario", "grid", "--hands", "0", "--out",
+         str(tmp_path / "g.yaml")], capture_output=True, text=True,
+    )  # fmt: skip
+    assert done.returncode == 2
+    assert done.stderr.strip() == "error: --hands: must be >= 1 (got 0)"
+    assert not (tmp_path / "g.yaml").exists()
