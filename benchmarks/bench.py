@@ -2,7 +2,7 @@
 
 Usage::
 
-    python benchmarks/bench.py [--repeats 30]
+    python benchmarks/bench.py [--repeats 30] [--only controller|exp1|compile|gather|peer|memory]
 
 Prints one table with the machine described (medians of repeated runs; ``timeit`` for the
 controller step):
@@ -125,11 +125,12 @@ def peak_memory_mib(duration_s: float, record_every: int) -> tuple[float, float,
 def gather_run(hands: int) -> tuple[float, float, GatherOutcome]:
     """(wall time s, simulated s, outcome) of the ``hands``-hand gather of
     ``microhands scenario grid`` in the contact + Brownian plant (recording 1 frame in 5)."""
-    scenario = parse_scenario(grid_scenario_yaml(hands))
+    text = grid_scenario_yaml(hands)
+    scenario = parse_scenario(text)
     setup = scenario.to_setup()
     setup = dataclasses.replace(setup, timing=dataclasses.replace(setup.timing, record_every=5))
     start = time.perf_counter()
-    result = simulate(setup, scenario.make_controller(setup))
+    result = simulate(setup, scenario.make_controller(setup), scenario_text=text)
     wall = time.perf_counter() - start
     return wall, setup.timing.duration_s, measure_gather(result)
 
@@ -155,25 +156,26 @@ def compile_time_s() -> float:
     return float(out.stdout.strip().splitlines()[-1])
 
 
-def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--repeats", type=int, default=30)
-    args = parser.parse_args()
-    print(f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
-          f"Python {platform.python_version()}, NumPy {np.__version__}")  # fmt: skip
-    print(f"{'benchmark':44s} {'median':>12s}")
+SECTIONS = ("controller", "exp1", "compile", "gather", "peer", "memory")
+
+
+def _controller_rows(repeats: int) -> None:
     for hands, fingers in ((2, 4), (10, 5), (100, 5), (1000, 5)):
-        repeats = args.repeats if hands < 1000 else max(5, args.repeats // 3)
-        ms, pairs = controller_step_ms(hands, fingers, repeats)
+        ms, pairs = controller_step_ms(hands, fingers, repeats if hands < 1000 else repeats // 3)
         per_tip = 1e3 * ms / (hands * fingers)
         label = f"controller step, {hands} × {fingers}"
         print(f"{label:44s} {ms:9.3f} ms  ({per_tip:.1f} µs per fingertip, {pairs} pairs)")
+
+
+def _exp1_rows() -> None:
     walls = [exp1_run() for _ in range(3)]
     wall = float(np.median([w for w, _ in walls]))
     simulated = walls[0][1]
     print(f"{'exp1, contact + Brownian plant, wall time':44s} {wall:9.2f} s")
     print(f"{'exp1 real-time factor (simulated s / wall s)':44s} {simulated / wall:9.2f} ×")
-    print(f"{'numba compile time of a first run':44s} {compile_time_s():9.2f} s")
+
+
+def _gather_rows() -> None:
     gathers = [gather_run(100) for _ in range(3)]
     wall = float(np.median([w for w, _, _ in gathers]))
     simulated, outcome = gathers[0][1], gathers[0][2]
@@ -185,12 +187,38 @@ def main() -> None:
     )
     print(f"{'  escapes, cross-hand contacts, success':44s} {outcome.escapes}, "
           f"{outcome.cross_hand_contacts}, {all(g[2].success for g in gathers)}")  # fmt: skip
-    for label, value in table_rows(peer_comparison(repeats=3)):
-        print(f"{label:44s} {value}")
+
+
+def _memory_rows() -> None:
     for duration, every in ((20.0, 1), (200.0, 1), (200.0, 21)):
         peak, growth, stored = peak_memory_mib(duration, every)
         label = f"peak RSS, exp1 {duration:g} s, record 1/{every}"
         print(f"{label:44s} {peak:9.0f} MiB  (run +{growth:.0f} MiB, recorded {stored:.1f} MiB)")
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--repeats", type=int, default=30, help="controller-step samples")
+    parser.add_argument("--only", choices=SECTIONS, action="append",
+                        help="run only these sections (repeatable); default: all")  # fmt: skip
+    args = parser.parse_args()
+    chosen = args.only or SECTIONS
+    print(f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
+          f"Python {platform.python_version()}, NumPy {np.__version__}")  # fmt: skip
+    print(f"{'benchmark':44s} {'median':>12s}")
+    if "controller" in chosen:
+        _controller_rows(args.repeats)
+    if "exp1" in chosen:
+        _exp1_rows()
+    if "compile" in chosen:
+        print(f"{'numba compile time of a first run':44s} {compile_time_s():9.2f} s")
+    if "gather" in chosen:
+        _gather_rows()
+    if "peer" in chosen:
+        for label, value in table_rows(peer_comparison(repeats=3)):
+            print(f"{label:44s} {value}")
+    if "memory" in chosen:
+        _memory_rows()
 
 
 if __name__ == "__main__":
