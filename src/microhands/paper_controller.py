@@ -375,8 +375,8 @@ class PaperController:
         if len(groups) == 1:  # one region for every hand
             ev = groups[0][0].evaluate(t, x, z, z_dot)
             xi, potential = ev.region_error, ev.potential
-            scaling = np.broadcast_to(ev.scaling, (n_hands, 2)).copy()
-            xr_dot, reference = ev.xr_dot, np.broadcast_to(ev.reference_um, (n_hands, 2)).copy()
+            scaling = np.repeat(ev.scaling[None, :], n_hands, axis=0)
+            xr_dot, reference = ev.xr_dot, np.repeat(ev.reference_um[None, :], n_hands, axis=0)
         else:
             for region, which in groups:
                 ev = region.evaluate(t, x[which], z, z_dot)
