@@ -1,9 +1,11 @@
 """Neighbour search: all pairs of points within a cut-off, in compiled code.
 
-A cell list (cells one cut-off wide, found by sorting the points' cell keys, so empty space costs
-nothing) for many points, and a direct double loop below :data:`DIRECT_BELOW` points, where it is
-faster. Used for the controller's collision pairs and the contact plant's Verlet list; the
-references they are tested against are ``scipy.spatial.cKDTree.query_pairs``.
+A cell list (cells one cut-off wide, or wider when the points are so far-flung that the grid
+would have many more cells than points) for many points, and a direct double loop below
+:data:`DIRECT_BELOW` points, where it is faster. Pairs come out sorted (by i, then j) without
+a sort: the loops visit i in order and each i's few partners are insertion-sorted. Used for the
+controller's collision pairs and the contact plant's Verlet list; the reference they are tested
+against is ``scipy.spatial.cKDTree.query_pairs``.
 """
 
 from __future__ import annotations
@@ -22,23 +24,6 @@ DIRECT_BELOW = 96
 
 
 @numba.njit(cache=True)
-def _sorted_pairs(first: IntArray, second: IntArray, count: int, n: int) -> IntArray:
-    """The first ``count`` pairs as an (count, 2) array with i < j, sorted lexicographically."""
-    keys = np.empty(count, dtype=np.int64)
-    for p in range(count):
-        i, j = first[p], second[p]
-        if i > j:
-            i, j = j, i
-        keys[p] = i * n + j
-    keys.sort()
-    out = np.empty((count, 2), dtype=np.int64)
-    for p in range(count):
-        out[p, 0] = keys[p] // n
-        out[p, 1] = keys[p] % n
-    return out
-
-
-@numba.njit(cache=True)
 def _accept(i: int, j: int, d2: float, cutoff: float, group: IntArray, extent: FloatArray) -> bool:
     """Whether pair (i, j) at squared distance d2 is kept (see :func:`_pairs_kernel`)."""
     if group.shape[0] > 0:
@@ -47,50 +32,6 @@ def _accept(i: int, j: int, d2: float, cutoff: float, group: IntArray, extent: F
     if extent.shape[0] > 0:
         return math.sqrt(d2) - extent[i] - extent[j] < cutoff
     return d2 <= cutoff * cutoff
-
-
-@numba.njit(cache=True)
-def _find_pairs_sorted(
-    points: FloatArray,
-    cutoff: float,
-    group: IntArray,
-    extent: FloatArray,
-    first: IntArray,
-    second: IntArray,
-    reach: float,
-) -> int:
-    """:func:`_find_pairs` for points too spread out for a dense grid of cells."""
-    n = points.shape[0]
-    room = first.shape[0]
-    count = 0
-    x0, y0 = points[:, 0].min(), points[:, 1].min()
-    rows = np.int64((points[:, 1].max() - y0) / reach) + 3
-    keys = np.empty(n, dtype=np.int64)
-    for i in range(n):
-        cx = np.int64((points[i, 0] - x0) / reach) + 1
-        cy = np.int64((points[i, 1] - y0) / reach) + 1
-        keys[i] = cx * rows + cy
-    order = np.argsort(keys)
-    sorted_keys = keys[order]
-    for a in range(n):
-        i = order[a]
-        for shift_x in range(-1, 2):
-            for shift_y in range(-1, 2):
-                cell = keys[i] + shift_x * rows + shift_y
-                b = np.searchsorted(sorted_keys, cell)
-                while b < n and sorted_keys[b] == cell:
-                    j = order[b]
-                    b += 1
-                    if j <= i:
-                        continue
-                    dx = points[i, 0] - points[j, 0]
-                    dy = points[i, 1] - points[j, 1]
-                    d2 = dx * dx + dy * dy
-                    if d2 <= reach * reach and _accept(i, j, d2, cutoff, group, extent):
-                        if count < room:
-                            first[count], second[count] = i, j
-                        count += 1
-    return count
 
 
 @numba.njit(cache=True)
@@ -122,15 +63,17 @@ def _find_pairs(
                     count += 1
         return count
     x0, y0 = points[:, 0].min(), points[:, 1].min()
-    cols = np.int64((points[:, 0].max() - x0) / reach) + 3
-    rows = np.int64((points[:, 1].max() - y0) / reach) + 3
-    if cols * rows > 8 * n + 64:  # sparse, far-flung points: sort by cell key instead
-        return _find_pairs_sorted(points, cutoff, group, extent, first, second, reach)
+    width, height = points[:, 0].max() - x0, points[:, 1].max() - y0
+    cell_size = reach  # cells at least one reach wide; wider when the points are far-flung,
+    while (np.int64(width / cell_size) + 3) * (np.int64(height / cell_size) + 3) > 8 * n + 64:
+        cell_size *= 2.0  # so that the grid never has many more cells than points
+    cols = np.int64(width / cell_size) + 3
+    rows = np.int64(height / cell_size) + 3
     cell = np.empty(n, dtype=np.int64)
     start = np.zeros(cols * rows + 1, dtype=np.int64)
     for i in range(n):
-        cx = np.int64((points[i, 0] - x0) / reach) + 1
-        cy = np.int64((points[i, 1] - y0) / reach) + 1
+        cx = np.int64((points[i, 0] - x0) / cell_size) + 1
+        cy = np.int64((points[i, 1] - y0) / cell_size) + 1
         cell[i] = cx * rows + cy
         start[cell[i] + 1] += 1
     for c in range(cols * rows):
@@ -141,6 +84,7 @@ def _find_pairs(
         member[filled[cell[i]]] = i
         filled[cell[i]] += 1
     for i in range(n):
+        first_of_i = count
         for shift_x in range(-1, 2):
             for shift_y in range(-1, 2):
                 c = cell[i] + shift_x * rows + shift_y
@@ -155,6 +99,14 @@ def _find_pairs(
                         if count < room:
                             first[count], second[count] = i, j
                         count += 1
+        # the partners of i in increasing order (insertion sort: a handful of them)
+        for a in range(first_of_i + 1, min(count, room)):
+            j = second[a]
+            b = a - 1
+            while b >= first_of_i and second[b] > j:
+                second[b + 1] = second[b]
+                b -= 1
+            second[b + 1] = j
     return count
 
 
@@ -175,7 +127,10 @@ def _pairs_kernel(
         first = np.empty(count, dtype=np.int64)
         second = np.empty(count, dtype=np.int64)
         _find_pairs(points, cutoff, group, extent, first, second)
-    return _sorted_pairs(first, second, count, n)
+    out = np.empty((count, 2), dtype=np.int64)  # found by increasing i, then j: sorted
+    out[:, 0] = first[:count]
+    out[:, 1] = second[:count]
+    return out
 
 
 _NO_GROUP = np.empty(0, dtype=np.int64)
