@@ -93,29 +93,38 @@ def exp1_run() -> tuple[float, float]:
 
 
 _MEMORY_RUN = """
-import dataclasses, resource, sys
+import dataclasses, sys
 from importlib import resources
 from microhands.scenario import parse_scenario
-from microhands.scenario.grid import grid_scenario_yaml
 from microhands.simulator import simulate
+
+
+def status_mib(key):  # this process's own memory; ru_maxrss would include the parent's (fork)
+    for line in open("/proc/self/status"):
+        if line.startswith(key + ":"):
+            return int(line.split()[1]) / 1024
+
+
 duration, every = float(sys.argv[1]), int(sys.argv[2])
 text = (resources.files("microhands") / "scenarios" / "exp1.yaml").read_text()
 scenario = parse_scenario(text)
 setup = scenario.to_setup()
+short = dataclasses.replace(setup, timing=dataclasses.replace(setup.timing, duration_s=0.05))
+simulate(short, scenario.make_controller(short))  # imports and compiled code loaded
+before = status_mib("VmRSS")
 timing = dataclasses.replace(setup.timing, duration_s=duration, record_every=every)
 setup = dataclasses.replace(setup, timing=timing)
-before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
 result = simulate(setup, scenario.make_controller(setup))
-peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+peak = status_mib("VmHWM")
 stored = sum(a.nbytes for a in (*result.series.values(), *result.telemetry.values()))
-print(peak / 1024, (peak - before) / 1024, stored / 2**20)
+print(peak, peak - before, stored / 2**20)
 """
 
 
 def peak_memory_mib(duration_s: float, record_every: int) -> tuple[float, float, float]:
-    """Peak RSS of a fresh process running exp1 (MiB), its growth during the run (MiB), and the
-    size of the recorded arrays (MiB), for ``duration_s`` simulated and one frame in
-    ``record_every`` recorded."""
+    """Peak resident memory of a fresh process running exp1 (MiB, Linux ``VmHWM``), its growth
+    over the resident memory before the run (MiB), and the size of the recorded arrays (MiB), for
+    ``duration_s`` simulated and one frame in ``record_every`` recorded."""
     out = subprocess.run([sys.executable, "-c", _MEMORY_RUN, str(duration_s), str(record_every)],
                          capture_output=True, text=True, check=True)  # fmt: skip
     peak, growth, stored = (float(v) for v in out.stdout.split())
