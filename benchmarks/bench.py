@@ -144,6 +144,51 @@ def gather_run(hands: int) -> tuple[float, float, GatherOutcome]:
     return wall, setup.timing.duration_s, measure_gather(result)
 
 
+def exp1_split() -> dict[str, float]:
+    """Per-frame µs of one exp1 run (contact plant) spent in the controller's step, the plant's
+    advance, the compiled physics kernel inside it, and the whole loop; plus the time to draw
+    one frame's thermal noise."""
+    import microhands.contact_plant as contact_plant
+    import microhands.simulator as simulator
+
+    spent = dict.fromkeys(("controller", "plant", "kernel"), 0.0)
+
+    def timed(function, key):
+        def call(*args, **kwargs):
+            start = time.perf_counter()
+            out = function(*args, **kwargs)
+            spent[key] += time.perf_counter() - start
+            return out
+
+        return call
+
+    text = (resources.files("microhands") / "scenarios" / "exp1.yaml").read_text()
+    scenario = parse_scenario(text)
+    setup = scenario.to_setup()
+    controller = scenario.make_controller(setup)
+    controller.step = timed(controller.step, "controller")
+    make_plant, kernel = simulator.make_plant, contact_plant._advance_substeps
+
+    def make_timed_plant(*args, **kwargs):
+        plant = make_plant(*args, **kwargs)
+        plant.advance = timed(plant.advance, "plant")
+        return plant
+
+    simulator.make_plant = make_timed_plant
+    contact_plant._advance_substeps = timed(kernel, "kernel")
+    try:
+        start = time.perf_counter()
+        simulate(setup, controller)
+        total = time.perf_counter() - start
+    finally:
+        simulator.make_plant, contact_plant._advance_substeps = make_plant, kernel
+    frames = setup.timing.n_frames
+    rng = np.random.default_rng(0)
+    noise = timeit.repeat(lambda: rng.standard_normal((91, 10, 3)), number=100, repeat=20)
+    per_frame = {key: 1e6 * value / frames for key, value in spent.items()}
+    return {**per_frame, "loop": 1e6 * total / frames, "noise": 1e4 * float(np.median(noise))}
+
+
 def compile_time_s() -> float:
     """Wall time of a 0.05 s contact-plant run in a fresh process with an empty numba cache,
     minus the same run once compiled: the JIT cost a first run on a new machine pays."""
@@ -165,7 +210,7 @@ def compile_time_s() -> float:
     return float(out.stdout.strip().splitlines()[-1])
 
 
-SECTIONS = ("controller", "exp1", "compile", "gather", "peer", "memory")
+SECTIONS = ("controller", "exp1", "split", "compile", "gather", "peer", "memory")
 
 
 def _controller_rows(repeats: int) -> None:
@@ -219,6 +264,13 @@ def main() -> None:
         _controller_rows(args.repeats)
     if "exp1" in chosen:
         _exp1_rows()
+    if "split" in chosen:
+        split = exp1_split()
+        print(f"{'exp1 per frame: whole loop':44s} {split['loop']:9.0f} µs")
+        for key, label in (("controller", "controller step"), ("plant", "plant advance"),
+                           ("kernel", "  of which the compiled physics kernel"),
+                           ("noise", "  drawing its thermal noise (timed alone)")):  # fmt: skip
+            print(f"{'  ' + label:44s} {split[key]:9.0f} µs")
     if "compile" in chosen:
         print(f"{'numba compile time of a first run':44s} {compile_time_s():9.2f} s")
     if "gather" in chosen:
