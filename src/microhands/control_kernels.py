@@ -25,6 +25,19 @@ BoolArray = NDArray[np.bool_]
 
 
 @numba.njit(cache=True)
+def _scatter(pairs: IntArray, force: FloatArray, out: FloatArray) -> FloatArray:
+    """Add ``+force`` to each pair's i and ``−force`` to its j, in ``out`` (returned): the i sides
+    first, then the j sides, the order in which NumPy's ``bincount`` adds them."""
+    for p in range(pairs.shape[0]):
+        out[pairs[p, 0], 0] += force[p, 0]
+        out[pairs[p, 0], 1] += force[p, 1]
+    for p in range(pairs.shape[0]):
+        out[pairs[p, 1], 0] += -force[p, 0]
+        out[pairs[p, 1], 1] += -force[p, 1]
+    return out
+
+
+@numba.njit(cache=True)
 def _desired_distances(scaling: FloatArray, offsets0: FloatArray) -> FloatArray:
     out = np.empty(offsets0.shape[0])
     for p in range(offsets0.shape[0]):
@@ -57,13 +70,7 @@ def _formation_eta(
         weight = strength * g**power * 2.0
         force[p, 0] = weight * dx
         force[p, 1] = weight * dy
-    for p in range(n_pairs):  # the i sides first, then the j sides, as bincount adds them
-        eta[pairs[p, 0], 0] += force[p, 0]
-        eta[pairs[p, 0], 1] += force[p, 1]
-    for p in range(n_pairs):
-        eta[pairs[p, 1], 0] += -force[p, 0]
-        eta[pairs[p, 1], 1] += -force[p, 1]
-    return eta
+    return _scatter(pairs, force, eta)
 
 
 def formation_eta(
@@ -209,14 +216,7 @@ def _avoidance(
         c, s = math.cos(angle), math.sin(angle)
         force[p, 0] = strength * (c * psi_x + s * psi_y)
         force[p, 1] = strength * (-s * psi_x + c * psi_y)
-    rho = np.zeros((y.shape[0], 2))
-    for p in range(n_pairs):  # the i sides first, then the j sides, as bincount adds them
-        rho[pairs[p, 0], 0] += force[p, 0]
-        rho[pairs[p, 0], 1] += force[p, 1]
-    for p in range(n_pairs):
-        rho[pairs[p, 1], 0] += -force[p, 0]
-        rho[pairs[p, 1], 1] += -force[p, 1]
-    return theta, rho, guarded
+    return theta, _scatter(pairs, force, np.zeros((y.shape[0], 2))), guarded
 
 
 def avoidance_compiled(
