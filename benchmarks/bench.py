@@ -250,6 +250,11 @@ def _memory_rows() -> None:
         print(f"{label:44s} {peak:9.0f} MiB  (run +{growth:.0f} MiB, recorded {stored:.1f} MiB)")
 
 
+def _say(what: str) -> None:
+    """Progress on stderr, so that the table on stdout stays clean."""
+    print(f"[running] {what}", file=sys.stderr, flush=True)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=30, help="controller-step samples")
@@ -261,10 +266,13 @@ def main() -> None:
           f"Python {platform.python_version()}, NumPy {np.__version__}")  # fmt: skip
     print(f"{'benchmark':44s} {'median':>12s}")
     if "controller" in chosen:
+        _say("controller steps (a few seconds)")
         _controller_rows(args.repeats)
     if "exp1" in chosen:
+        _say("exp1, 3 runs of 20 s simulated (about 5 s)")
         _exp1_rows()
     if "split" in chosen:
+        _say("exp1 with timers (about 2 s)")
         split = exp1_split()
         print(f"{'exp1 per frame: whole loop':44s} {split['loop']:9.0f} µs")
         for key, label in (("controller", "controller step"), ("plant", "plant advance"),
@@ -272,13 +280,17 @@ def main() -> None:
                            ("noise", "  drawing its thermal noise (timed alone)")):  # fmt: skip
             print(f"{'  ' + label:44s} {split[key]:9.0f} µs")
     if "compile" in chosen:
+        _say("compile time in a fresh process with an empty numba cache (about 10 s)")
         print(f"{'numba compile time of a first run':44s} {compile_time_s():9.2f} s")
     if "gather" in chosen:
+        _say("100-hand gather, 3 runs of 82 s simulated (about 2 min)")
         _gather_rows()
     if "peer" in chosen:
+        _say("solve_ivp peer: tolerance scan and 3 timed runs per method (about 5 min)")
         for label, value in table_rows(peer_comparison(repeats=3)):
             print(f"{label:44s} {value}")
     if "memory" in chosen:
+        _say("memory: exp1 for 20 s and twice 200 s in fresh processes (about 40 s)")
         _memory_rows()
 
 
