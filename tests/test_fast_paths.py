@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 from microhands import contact_plant
-from microhands.collision import avoidance_terms, collision_pairs
+from microhands.collision import PairAngles, avoidance_terms, collision_pairs
 from microhands.contact_plant import _contact_transitions
 from microhands.control_kernels import (
     avoidance_compiled,
@@ -23,6 +23,7 @@ from microhands.control_kernels import (
     formation_eta,
     hand_angles_compiled,
     hand_centroids_compiled,
+    previous_pair_angles,
 )
 from microhands.formation import (
     desired_distances,
@@ -218,3 +219,17 @@ def test_prefetched_thermal_noise_gives_the_same_run(monkeypatch: pytest.MonkeyP
     for key in ("y", "x", "theta"):
         np.testing.assert_array_equal(prefetched.series[key], inline.series[key])
     assert not np.array_equal(inline.series["y"][-1], inline.series["y"][0])
+
+
+def test_previous_pair_angles_equal_pair_angles_lookup() -> None:
+    rng = np.random.default_rng(41)
+    n = 50
+    old_pairs = np.unique(np.sort(rng.integers(0, n, (40, 2)), axis=1), axis=0)
+    old_pairs = old_pairs[old_pairs[:, 0] < old_pairs[:, 1]]
+    stored = PairAngles.empty(n).updated(old_pairs, rng.uniform(-1.5, 1.5, len(old_pairs)))
+    new_pairs = np.unique(np.vstack([old_pairs[::2], rng.integers(0, n, (30, 2))]), axis=0)
+    new_pairs = new_pairs[new_pairs[:, 0] < new_pairs[:, 1]]
+    keys = new_pairs[:, 0] * n + new_pairs[:, 1]
+    found = previous_pair_angles(stored.keys, stored.angles, keys)
+    np.testing.assert_array_equal(found, stored.previous(new_pairs))
+    assert np.count_nonzero(found) >= len(old_pairs[::2]) - 1  # the kept pairs kept their angles

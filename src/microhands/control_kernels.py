@@ -261,3 +261,26 @@ def avoidance_compiled(
         float(guard_fraction),
     )  # fmt: skip
     return theta, rho, int(guarded)
+
+
+@numba.njit(cache=True)
+def _previous_pair_angles(
+    stored_keys: IntArray, stored_angles: FloatArray, keys: IntArray
+) -> FloatArray:
+    out = np.zeros(keys.shape[0])
+    s = 0
+    for p in range(keys.shape[0]):
+        while s < stored_keys.shape[0] and stored_keys[s] < keys[p]:
+            s += 1
+        if s < stored_keys.shape[0] and stored_keys[s] == keys[p]:
+            out[p] = stored_angles[s]
+    return out
+
+
+def previous_pair_angles(
+    stored_keys: IntArray, stored_angles: FloatArray, keys: IntArray
+) -> FloatArray:
+    """Each pair's angle from the previous step, 0 for a pair not seen then, (P,): what
+    :meth:`~microhands.collision.PairAngles.previous` gives, by one merge of sorted key lists
+    (``keys`` must be sorted, as those of sorted collision pairs are)."""
+    return _previous_pair_angles(stored_keys, stored_angles, keys)

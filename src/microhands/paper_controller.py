@@ -66,6 +66,7 @@ from microhands.control_kernels import (
     formation_eta,
     hand_angles_compiled,
     hand_centroids_compiled,
+    previous_pair_angles,
 )
 from microhands.formation import (
     formation_pairs,
@@ -241,6 +242,7 @@ class PaperController:
         self._reference_offsets = y - centroid[self._tip_hand]
         self._rotation_target = np.full(n_hands, np.nan)
         self._rotation_rate = np.zeros(n_hands)
+        self._rotating = False  # whether any hand has a rotation target or rate
         self._rotation_start = np.full((n_hands, 2), np.nan)  # (time, angle) of a rotate_at
         self._angle_offset = np.zeros(n_hands)
         self._last_q = first.fingertip_position_um - first.stage_position_um
@@ -335,6 +337,7 @@ class PaperController:
         )
         self._rotation_target[[keep, other]] = np.nan
         self._rotation_rate[[keep, other]] = 0.0
+        self._note_rotation()
         self._angles = PairAngles.empty(len(self._tips))
 
     @property
@@ -346,6 +349,7 @@ class PaperController:
         """Turn hand ``hand`` (its formation, hence its object) to ``angle_rad`` from its start."""
         self._rotation_target[hand] = angle_rad
         self._rotation_rate[hand] = 0.0
+        self._note_rotation()
 
     def rotate_at(self, hand: int, rate_rad_s: float) -> None:
         """Turn hand ``hand`` at a constant rate (``0`` stops it).
@@ -355,7 +359,11 @@ class PaperController:
         """
         self._rotation_target[hand] = np.nan
         self._rotation_rate[hand] = rate_rad_s
+        self._note_rotation()
         self._rotation_start[hand] = np.nan
+
+    def _note_rotation(self) -> None:
+        self._rotating = bool(self._rotation_rate.any() or np.isfinite(self._rotation_target).any())
 
     # -- control law -------------------------------------------------------------------------
     def step(self, measurement: Measurement) -> Command:
@@ -455,12 +463,20 @@ class PaperController:
             self._angles = PairAngles.empty(len(y))
             return np.zeros_like(y), 0, 0
         weighted = s_inv * self.nominal_omega * s_inv * xi  # Λ_k Δξ_k, Λ = S⁻¹ Ω S⁻ᵀ
-        terms = avoidance_compiled if cfg.compiled else avoidance_terms
-        theta, avoidance, n_guarded = terms(
-            y, pairs, hand, weighted, self._angles.previous(pairs), cfg.collision_distance_um,
-            cfg.collision_beta, cfg.collision_strength, _limit(cfg.collision_guard_fraction),
-        )  # fmt: skip
-        self._angles = self._angles.updated(pairs, theta)
+        limits = (cfg.collision_distance_um, cfg.collision_beta, cfg.collision_strength,
+                  _limit(cfg.collision_guard_fraction))  # fmt: skip
+        if not cfg.compiled:
+            theta, avoidance, n_guarded = avoidance_terms(
+                y, pairs, hand, weighted, self._angles.previous(pairs), *limits
+            )
+            self._angles = self._angles.updated(pairs, theta)
+            return avoidance, len(pairs), n_guarded
+        keys = pairs[:, 0] * len(y) + pairs[:, 1]  # sorted, as the pairs are
+        previous = previous_pair_angles(self._angles.keys, self._angles.angles, keys)
+        theta, avoidance, n_guarded = avoidance_compiled(
+            y, pairs, hand, weighted, previous, *limits
+        )
+        self._angles = PairAngles(n_fingertips=len(y), keys=keys, angles=theta)
         return avoidance, len(pairs), n_guarded
 
     def _desired_distances(self) -> FloatArray:
@@ -483,11 +499,11 @@ class PaperController:
     ) -> FloatArray:
         """Tangential offsets turning each hand about its centre, (F, 2); ``angle`` is
         :meth:`_hand_angle` of this step."""
+        if not self._rotating:  # no hand is told to turn
+            return np.zeros_like(y)
         rate = self._rotation_rate.copy()
         turning = rate != 0.0
         aiming = np.isfinite(self._rotation_target)
-        if not (aiming.any() or turning.any()):  # no hand is told to turn
-            return np.zeros_like(y)
         fresh = turning & ~np.isfinite(self._rotation_start[:, 0])
         self._rotation_start[fresh] = np.stack([np.full(fresh.sum(), t), angle[fresh]], 1)
         target = np.where(
