@@ -215,7 +215,8 @@ SECTIONS = ("controller", "exp1", "split", "compile", "gather", "peer", "memory"
 
 def _controller_rows(repeats: int) -> None:
     for hands, fingers in ((2, 4), (10, 5), (100, 5), (1000, 5)):
-        ms, pairs = controller_step_ms(hands, fingers, repeats if hands < 1000 else repeats // 3)
+        samples = repeats if hands < 1000 else max(3, repeats // 3)
+        ms, pairs = controller_step_ms(hands, fingers, samples)
         per_tip = 1e3 * ms / (hands * fingers)
         label = f"controller step, {hands} × {fingers}"
         print(f"{label:44s} {ms:9.3f} ms  ({per_tip:.1f} µs per fingertip, {pairs} pairs)")

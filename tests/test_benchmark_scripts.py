@@ -1,0 +1,32 @@
+"""The benchmark script still runs (a smoke test: what it prints, never how fast)."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+BENCH = Path(__file__).resolve().parents[1] / "benchmarks" / "bench.py"
+
+
+def test_bench_controller_section_prints_its_table() -> None:
+    done = subprocess.run(
+        [sys.executable, str(BENCH), "--only", "controller", "--repeats", "3"],
+        capture_output=True, text=True, timeout=300,
+    )  # fmt: skip
+    assert done.returncode == 0, done.stderr
+    rows = [line for line in done.stdout.splitlines() if line.startswith("controller step")]
+    assert [row.split(",")[1].split()[0:3] for row in rows] == [
+        ["2", "×", "4"], ["10", "×", "5"], ["100", "×", "5"], ["1000", "×", "5"]
+    ]  # fmt: skip
+    assert all(" ms " in row and "pairs)" in row for row in rows)
+    assert done.stdout.startswith("machine: ")
+    assert "[running] controller steps" in done.stderr
+
+
+def test_bench_refuses_an_unknown_section() -> None:
+    done = subprocess.run(
+        [sys.executable, str(BENCH), "--only", "everything"], capture_output=True, text=True
+    )
+    assert done.returncode == 2
+    assert "invalid choice: 'everything'" in done.stderr
