@@ -30,8 +30,6 @@ class Actuation:
     trap_node_fov_um
         Trap centres in the FOV frame at every substep boundary and middle (``t = k Δt/2``),
         (2 n_substeps + 1, F, 2).
-    stage_position_um
-        Realised stage positions at each substep's middle, (n_substeps, 2).
     stage_node_um
         Realised stage positions at every substep boundary and middle, (2 n_substeps + 1, 2).
     events
@@ -39,15 +37,13 @@ class Actuation:
     """
 
     trap_node_fov_um: FloatArray
-    stage_position_um: FloatArray
     stage_node_um: FloatArray
     events: list[Event]
 
     @property
-    def trap_stage_um(self) -> FloatArray:
-        """Trap centres in the stage frame over each substep, (n_substeps, F, 2): the FOV
-        position at the substep's start carried by the stage position at its middle."""
-        return self.trap_node_fov_um[:-1:2] + self.stage_position_um[:, None, :]
+    def stage_position_um(self) -> FloatArray:
+        """Realised stage positions at each substep's middle, (n_substeps, 2)."""
+        return self.stage_node_um[1::2]
 
 
 class Actuators:
@@ -131,7 +127,6 @@ class Actuators:
         self._at_limit = stage.hit_limit
         return Actuation(
             trap_node_fov_um=nodes,
-            stage_position_um=stage.position_um,
             stage_node_um=stage.node_position_um,
             events=events,
         )

@@ -270,6 +270,7 @@ class ContactPlant:
     def advance(self, command: Command, time_s: float) -> FrameReport:
         """Hold ``command`` for one frame starting at ``time_s``; return forces and events."""
         actuation = self._actuators.actuate(command, time_s)
+        stage_middle = np.ascontiguousarray(actuation.stage_position_um)
         n_bodies = self.position_um.shape[0]
         kicks = self._thermal_kicks(n_bodies)
         impulse = np.zeros((n_bodies, 3))
@@ -281,7 +282,7 @@ class ContactPlant:
                 self._pairs = self._candidate_pairs()
             done, left = _advance_substeps(
                 done, self._dt, self.position_um, self.angle_rad, self._semi_axes, self._mobility,
-                actuation.trap_node_fov_um, actuation.stage_position_um, self.stiffness_pN_per_um,
+                actuation.trap_node_fov_um, stage_middle, self.stiffness_pN_per_um,
                 self._trap_width,
                 self._gaussian, self._brownian, kicks, self._kick_std, self._pairs,
                 self.position_um.copy(), 0.5 * VERLET_SKIN_um, self._tolerance, impulse,
@@ -291,7 +292,7 @@ class ContactPlant:
         self._pairs = self._candidate_pairs()
         end_time = time_s + self._frame_s
         events = actuation.events
-        last_trap = actuation.trap_node_fov_um[-3] + actuation.stage_position_um[-1]
+        last_trap = actuation.trap_node_fov_um[-3] + stage_middle[-1]
         events += self._escape_events(last_trap, max_distance, end_time)
         events += self._contact_events(end_time)
         if worst > self._tolerance:

@@ -66,25 +66,28 @@ class StageTrajectory:
 
     Attributes
     ----------
-    position_um
-        Realised FOV-origin positions at the middle of each substep (quantised when the stage
-        quantises), (n_substeps, 2): the contact plant holds the traps there over the substep,
-        which makes the traps' travel with the stage second-order accurate in the substep.
     node_position_um
-        Realised positions at every substep boundary and middle, ``t = k Δt/2`` for
-        ``k = 0 … 2 n_substeps``, (2 n_substeps + 1, 2): the rigid plant's Runge–Kutta stages
-        read the stage there, which keeps its integration fourth-order accurate.
+        Realised FOV-origin positions (quantised when the stage quantises) at every substep
+        boundary and middle, ``t = k Δt/2`` for ``k = 0 … 2 n_substeps``, (2 n_substeps + 1, 2):
+        the rigid plant's Runge–Kutta stages read the stage there, which keeps its integration
+        fourth-order accurate.
     end_position_um, end_velocity_um_s
         State at the end of the frame (continuous, unquantised), (2,) each.
     hit_limit
         True when the stage reached the end of its travel during the frame.
     """
 
-    position_um: FloatArray
     node_position_um: FloatArray
     end_position_um: FloatArray
     end_velocity_um_s: FloatArray
     hit_limit: bool
+
+    @property
+    def position_um(self) -> FloatArray:
+        """Realised positions at the middle of each substep, (n_substeps, 2): the contact plant
+        holds the traps there over the substep, which makes the traps' travel with the stage
+        second-order accurate in the substep."""
+        return self.node_position_um[1::2]
 
 
 @functools.lru_cache(maxsize=16)
@@ -156,7 +159,6 @@ def advance_stage(
     if spec.quantize:
         realised = np.round(realised / spec.resolution_um) * spec.resolution_um
     return StageTrajectory(
-        position_um=realised[1::2],
         node_position_um=realised,
         end_position_um=position[-1].copy(),
         end_velocity_um_s=velocity[-1].copy(),
