@@ -120,10 +120,29 @@ def trap_command_reference(
 
 @numba.njit(cache=True)
 def _trap_command_kernel(
-    y, hand, tips, last_q, z, z_dot, s_inv, xi, xr_dot, phi_hat, nominal_omega, grasping,
-    parked, interaction, rotation, k_q, max_hand_speed, max_trap_offset, max_trap_speed,
-    period, sampled_data,
-):  # fmt: skip
+    y: FloatArray,
+    hand: IntArray,
+    tips: IntArray,
+    last_q: FloatArray,
+    z: FloatArray,
+    z_dot: FloatArray,
+    s_inv: FloatArray,
+    xi: FloatArray,
+    xr_dot: FloatArray,
+    phi_hat: FloatArray,
+    nominal_omega: FloatArray,
+    grasping: BoolArray,
+    parked: BoolArray,
+    interaction: FloatArray,
+    rotation: FloatArray,
+    k_q: float,
+    max_hand_speed: float,
+    max_trap_offset: float,
+    max_trap_speed: float,
+    period: float,
+    sampled_data: bool,
+) -> tuple[FloatArray, int, int]:
+    """:func:`trap_command_reference` as loops over hands and fingertips (NaN limit: none)."""
     n_hands = s_inv.shape[0]
     n_tips = y.shape[0]
     n_k = np.zeros(n_hands)
