@@ -119,7 +119,7 @@ def trap_command_reference(
 
 
 @numba.njit(cache=True)
-def _trap_command_kernel(
+def trap_command(
     y: FloatArray,
     hand: IntArray,
     tips: IntArray,
@@ -133,16 +133,20 @@ def _trap_command_kernel(
     nominal_omega: FloatArray,
     grasping: BoolArray,
     parked: BoolArray,
-    interaction: FloatArray,
-    rotation: FloatArray,
+    interaction_um: FloatArray,
+    rotation_um: FloatArray,
     k_q: float,
-    max_hand_speed: float,
-    max_trap_offset: float,
-    max_trap_speed: float,
-    period: float,
+    max_hand_speed_um_s: float,
+    max_trap_offset_um: float,
+    max_trap_speed_um_s: float,
+    period_s: float,
     sampled_data: bool,
 ) -> tuple[FloatArray, int, int]:
-    """:func:`trap_command_reference` as loops over hands and fingertips (NaN limit: none)."""
+    """:func:`trap_command_reference` as one compiled loop over hands and fingertips: same
+    parameters (arrays of the dtypes given there) and results."""
+    interaction, rotation, period = interaction_um, rotation_um, period_s
+    max_hand_speed, max_trap_offset = max_hand_speed_um_s, max_trap_offset_um
+    max_trap_speed = max_trap_speed_um_s
     n_hands = s_inv.shape[0]
     n_tips = y.shape[0]
     n_k = np.zeros(n_hands)
@@ -208,40 +212,3 @@ def _trap_command_kernel(
         if cut:
             saturated += 1
     return q, saturated, speed_limited
-
-
-def trap_command(
-    y: FloatArray,
-    hand: IntArray,
-    tips: IntArray,
-    last_q: FloatArray,
-    z: FloatArray,
-    z_dot: FloatArray,
-    s_inv: FloatArray,
-    xi: FloatArray,
-    xr_dot: FloatArray,
-    phi_hat: FloatArray,
-    nominal_omega: FloatArray,
-    grasping: BoolArray,
-    parked: BoolArray,
-    interaction_um: FloatArray,
-    rotation_um: FloatArray,
-    k_q: float,
-    max_hand_speed_um_s: float,
-    max_trap_offset_um: float,
-    max_trap_speed_um_s: float,
-    period_s: float,
-    sampled_data: bool,
-) -> tuple[FloatArray, int, int]:
-    """:func:`trap_command_reference` as one compiled loop (same parameters and results)."""
-    f = np.ascontiguousarray
-    q, saturated, limited = _trap_command_kernel(
-        f(y, np.float64), f(hand, np.int64), f(tips, np.int64), f(last_q, np.float64),
-        f(z, np.float64), f(z_dot, np.float64), f(s_inv, np.float64), f(xi, np.float64),
-        f(xr_dot, np.float64), f(phi_hat, np.float64), f(nominal_omega, np.float64),
-        f(grasping, np.bool_), f(parked, np.bool_), f(interaction_um, np.float64),
-        f(rotation_um, np.float64), float(k_q), float(max_hand_speed_um_s),
-        float(max_trap_offset_um), float(max_trap_speed_um_s), float(period_s),
-        bool(sampled_data),
-    )  # fmt: skip
-    return q, int(saturated), int(limited)
