@@ -35,14 +35,16 @@ from importlib import resources
 import numpy as np
 from peer_solve_ivp import peer_comparison, table_rows
 
+from microhands.control.paper_config import PaperControllerConfig
+from microhands.control.paper_controller import PaperController
+from microhands.control.region_shapes import Circle
+from microhands.control.regions import DynamicRegion, ReferencePoint
+from microhands.control.stage_control import HoldTrajectory
 from microhands.experiments.gather import GatherOutcome, measure_gather
+from microhands.experiments.gather_scenario import grid_scenario_yaml
 from microhands.interface import Measurement, RigDescription
-from microhands.paper_controller import PaperController, PaperControllerConfig
-from microhands.regions import Circle, DynamicRegion, ReferencePoint
 from microhands.scenario import parse_scenario
-from microhands.scenario.grid import grid_scenario_yaml
 from microhands.simulator import simulate
-from microhands.stage_control import HoldTrajectory
 
 
 def _grid_controller(hands: int, fingers: int) -> tuple[PaperController, Measurement]:
@@ -148,7 +150,7 @@ def exp1_split() -> dict[str, float]:
     """Per-frame µs of one exp1 run (contact plant) spent in the controller's step, the plant's
     advance, the compiled physics kernel inside it, and the whole loop; plus the time to draw
     one frame's thermal noise."""
-    import microhands.contact_plant as contact_plant
+    import microhands.physics.contact_plant as contact_plant
     import microhands.simulator as simulator
 
     spent = dict.fromkeys(("controller", "plant", "kernel"), 0.0)

@@ -16,13 +16,13 @@ import time
 
 import numpy as np
 
-from microhands.background import fit_background
-from microhands.camera import CameraSpec, render
-from microhands.detection import DetectorSpec, detect
 from microhands.experiments import load_experiment
 from microhands.interface import RigDescription
 from microhands.simulator import make_plant
-from microhands.tracking import Tracker, TrackerSpec
+from microhands.vision.background import fit_background
+from microhands.vision.camera import CameraSpec, render
+from microhands.vision.detection import DetectorSpec, detect
+from microhands.vision.tracking import Tracker, TrackerSpec
 
 
 def main() -> None:

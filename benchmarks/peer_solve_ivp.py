@@ -7,7 +7,7 @@ Usage::
 
 solve_ivp cannot integrate the contact + Brownian plant (a stochastic system with hard
 contacts), so the peer is the paper's deterministic rigid-grasp plant, the model of
-:mod:`microhands.rigid_plant` with Brownian motion off (``microhands reproduce exp1 --plant
+:mod:`microhands.physics.rigid_plant` with Brownian motion off (``microhands reproduce exp1 --plant
 rigid``). Each hand k and its object move as one rigid body centred on the object, fingertip i
 at ``y_i = x_k + R(θ_k) ρ_i``, and the stage obeys (1)::
 

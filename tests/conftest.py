@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from microhands.config import SimulationSetup, TimingSpec
-from microhands.layout import FingertipSpec, HandSpec, Layout
-from microhands.parameters import ObjectSpec, RigSpec
+from microhands.physics.layout import FingertipSpec, HandSpec, Layout
+from microhands.physics.parameters import ObjectSpec, RigSpec
 
 FOV_CENTRE = (24.0, 18.0)
 

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import pytest
 
-from microhands.parameters import RigSpec
-from microhands.reference import free_diffusion_checks, trapped_bead_checks
+from microhands.experiments.physics_checks import free_diffusion_checks, trapped_bead_checks
+from microhands.physics.parameters import RigSpec
 
 
 @pytest.fixture(scope="module")

@@ -17,12 +17,18 @@ import xarray as xr
 from scipy.optimize import linear_sum_assignment
 from typer.testing import CliRunner
 
-from microhands.camera import CameraSpec, read_tiff_stack, render, transmission, write_tiff_stack
-from microhands.camera_loop import CameraMeasurement
 from microhands.cli import app
-from microhands.detection import DetectorSpec, FovDetections, detect
 from microhands.interface import Measurement
-from microhands.tracking import DROPPED, LOST, MISSED, Tracker, TrackerSpec
+from microhands.vision.camera import (
+    CameraSpec,
+    read_tiff_stack,
+    render,
+    transmission,
+    write_tiff_stack,
+)
+from microhands.vision.camera_loop import CameraMeasurement
+from microhands.vision.detection import DetectorSpec, FovDetections, detect
+from microhands.vision.tracking import DROPPED, LOST, MISSED, Tracker, TrackerSpec
 
 CAMERA = CameraSpec()
 DETECTOR = DetectorSpec(pixel_size_um=CAMERA.pixel_size_um, bead_radius_um=2.5)

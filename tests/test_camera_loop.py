@@ -8,11 +8,11 @@ from importlib import resources
 import numpy as np
 import pytest
 
-from microhands.config import CameraFeedbackSpec
-from microhands.controllers import HoldController
+from microhands.control.simple import HoldController
 from microhands.experiments import EXPERIMENTS, measure
 from microhands.scenario import parse_scenario
 from microhands.simulator import simulate
+from microhands.vision.measurement import CameraFeedbackSpec
 
 EXP1 = resources.files("microhands") / "scenarios" / "exp1.yaml"
 

@@ -16,8 +16,8 @@ from typer.testing import CliRunner
 from microhands import simulator
 from microhands.cli import app
 from microhands.errors import SimulationError
-from microhands.result import load_result
 from microhands.scenario import load_scenario, parse_scenario
+from microhands.storage.result import load_result
 
 EXAMPLES = Path(__file__).parents[1] / "examples"
 

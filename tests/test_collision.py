@@ -7,7 +7,7 @@ import itertools
 import numpy as np
 import pytest
 
-from microhands.collision import (
+from microhands.control.collision import (
     PairAngles,
     adaptive_rotation,
     bracket_rows,

@@ -5,11 +5,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from microhands.controllers import OpenLoopController
-from microhands.geometry import all_pairs, pair_depths
+from microhands.control.simple import OpenLoopController
 from microhands.interface import Command, Measurement, RigDescription
-from microhands.layout import FingertipSpec, HandSpec, Layout
-from microhands.parameters import ObjectSpec, RigSpec
+from microhands.physics.geometry import all_pairs, pair_depths
+from microhands.physics.layout import FingertipSpec, HandSpec, Layout
+from microhands.physics.parameters import ObjectSpec, RigSpec
 from microhands.simulator import simulate
 from tests.conftest import FOV_CENTRE, grasp_layout, make_setup
 

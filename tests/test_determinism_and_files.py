@@ -6,10 +6,10 @@ import numpy as np
 import pytest
 import xarray as xr
 
-from microhands.controllers import OpenLoopController
-from microhands.parameters import ObjectSpec, RigSpec
-from microhands.result import load_result
+from microhands.control.simple import OpenLoopController
+from microhands.physics.parameters import ObjectSpec, RigSpec
 from microhands.simulator import simulate
+from microhands.storage.result import load_result
 from tests.conftest import FOV_CENTRE, grasp_layout, make_setup
 
 

@@ -12,7 +12,7 @@ import json
 import pytest
 
 from microhands.experiments import run_experiment, write_report
-from microhands.result import load_result
+from microhands.storage.result import load_result
 
 
 @pytest.fixture(scope="module")

@@ -14,10 +14,14 @@ from importlib import resources
 import numpy as np
 import pytest
 
-from microhands import contact_plant
-from microhands.collision import PairAngles, avoidance_terms, collision_pairs
-from microhands.contact_plant import _contact_transitions
-from microhands.control_kernels import (
+from microhands.control.collision import PairAngles, avoidance_terms, collision_pairs
+from microhands.control.formation import (
+    desired_distances,
+    formation_pairs,
+    formation_terms,
+    hand_centroids,
+)
+from microhands.control.kernels import (
     avoidance_compiled,
     desired_distances_compiled,
     formation_eta,
@@ -25,17 +29,13 @@ from microhands.control_kernels import (
     hand_centroids_compiled,
     previous_pair_angles,
 )
-from microhands.formation import (
-    desired_distances,
-    formation_pairs,
-    formation_terms,
-    hand_centroids,
-)
-from microhands.paper_controller import _procrustes_angle
+from microhands.control.paper_controller import _procrustes_angle
+from microhands.control.trap_command import trap_command, trap_command_reference
+from microhands.experiments.gather_scenario import grid_scenario_yaml
+from microhands.physics import contact_plant
+from microhands.physics.contact_plant import _contact_transitions
 from microhands.scenario import parse_scenario
-from microhands.scenario.grid import grid_scenario_yaml
 from microhands.simulator import simulate
-from microhands.trap_command import trap_command, trap_command_reference
 
 
 def _hands(rng: np.random.Generator, n_hands: int, fingers: int) -> tuple[np.ndarray, np.ndarray]:

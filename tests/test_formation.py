@@ -7,7 +7,7 @@ import itertools
 import numpy as np
 import pytest
 
-from microhands.formation import (
+from microhands.control.formation import (
     ReleaseSchedule,
     desired_distances,
     formation_pairs,

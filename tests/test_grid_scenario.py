@@ -13,9 +13,7 @@ from typer.testing import CliRunner
 from microhands.cli import app
 from microhands.experiments import measures as m
 from microhands.experiments.gather import closest_gaps_um, measure_gather
-from microhands.result import load_result
-from microhands.scenario import load_scenario, parse_scenario
-from microhands.scenario.grid import (
+from microhands.experiments.gather_scenario import (
     AIM_MARGIN_UM,
     COLLISION_DISTANCE_UM,
     collision_strength,
@@ -25,7 +23,9 @@ from microhands.scenario.grid import (
     grid_scenario_yaml,
     hand_diameter_um,
 )
+from microhands.scenario import load_scenario, parse_scenario
 from microhands.simulator import simulate
+from microhands.storage.result import load_result
 
 
 @pytest.mark.parametrize(("hands", "fingers"), [(1, 4), (2, 3), (7, 5), (16, 4), (100, 4)])

@@ -7,12 +7,12 @@ import dataclasses
 import numpy as np
 import pytest
 
-from microhands.config import MeasurementSpec
-from microhands.controllers import OpenLoopController
+from microhands.control.simple import OpenLoopController
 from microhands.interface import Command, Measurement, RigDescription
-from microhands.layout import FingertipSpec, Layout
-from microhands.parameters import RigSpec, TrapSpec
+from microhands.physics.layout import FingertipSpec, Layout
+from microhands.physics.parameters import RigSpec, TrapSpec
 from microhands.simulator import simulate
+from microhands.vision.measurement import MeasurementSpec
 from tests.conftest import make_setup
 
 

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from scipy.spatial import cKDTree
 
-from microhands.neighbours import (
+from microhands.physics.neighbours import (
     DIRECT_BELOW,
     pairs_of_different_groups,
     pairs_with_gap_below,

@@ -14,14 +14,16 @@ import numpy as np
 import pytest
 
 from microhands.config import SimulationSetup, TimingSpec
+from microhands.control.paper_config import PaperControllerConfig
+from microhands.control.paper_controller import PaperController
+from microhands.control.region_shapes import Circle
+from microhands.control.regions import DynamicRegion, ReferencePoint
+from microhands.control.stage_control import CircleTrajectory, HoldTrajectory
 from microhands.interface import Command, Measurement, RigDescription
-from microhands.layout import FingertipSpec, HandSpec, Layout
 from microhands.lyapunov import lyapunov_parts, true_omega_per_s
-from microhands.paper_controller import PaperController, PaperControllerConfig
-from microhands.parameters import ObjectSpec, RigSpec
-from microhands.regions import Circle, DynamicRegion, ReferencePoint
+from microhands.physics.layout import FingertipSpec, HandSpec, Layout
+from microhands.physics.parameters import ObjectSpec, RigSpec
 from microhands.simulator import simulate
-from microhands.stage_control import CircleTrajectory, HoldTrajectory
 
 BIG_FOV = (80.0, 60.0)
 
@@ -242,7 +244,7 @@ def test_hand_turns_to_a_target_angle_while_it_moves() -> None:
 
 def test_controller_sees_only_measurements() -> None:
     """The seam: the controller module imports nothing of the simulator or plants."""
-    import microhands.paper_controller as module
+    import microhands.control.paper_controller as module
 
     source = Path(module.__file__).read_text(encoding="utf-8")
     for internal in ("simulator", "contact_plant", "rigid_plant", "actuators", "plant import"):

@@ -6,8 +6,8 @@ import math
 
 import pytest
 
-from microhands import physics
-from microhands.parameters import BeadSpec, Medium, ObjectSpec, RigSpec, TrapSpec
+from microhands.physics import laws as physics
+from microhands.physics.parameters import BeadSpec, Medium, ObjectSpec, RigSpec, TrapSpec
 
 
 def test_water_at_25C_and_kT() -> None:

@@ -35,8 +35,8 @@ def test_plot_of_missing_file_is_a_clean_error(tmp_path: Path) -> None:
 
 def test_plot_finds_the_regions_of_a_paper_controller_run(tmp_path: Path) -> None:
     from microhands.cli import _region_shapes
-    from microhands.regions import Circle
-    from microhands.result import load_result
+    from microhands.control.region_shapes import Circle
+    from microhands.storage.result import load_result
 
     scenario = tmp_path / "short.yaml"
     text = (EXAMPLES / "two_hands_circle.yaml").read_text()

@@ -5,21 +5,22 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from microhands.regions import (
-    Circle,
+from microhands.control.region_scaling import (
     ConstantScaling,
-    DynamicRegion,
-    Ellipse,
-    Intersection,
     PiecewisePolynomialScaling,
-    Rectangle,
-    ReferencePoint,
-    Region,
-    Ring,
-    UserRegion,
     UserScaling,
     inverse_scaling,
 )
+from microhands.control.region_shapes import (
+    Circle,
+    Ellipse,
+    Intersection,
+    Rectangle,
+    Region,
+    Ring,
+    UserRegion,
+)
+from microhands.control.regions import DynamicRegion, ReferencePoint
 
 HALF_PLANE_NORMAL = np.array([0.6, -0.8])
 HALF_PLANE_OFFSET = 2.0

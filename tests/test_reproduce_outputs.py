@@ -18,10 +18,8 @@ import yaml
 from PIL import Image
 from typer.testing import CliRunner
 
-from microhands import plotting
-from microhands.animation import animate, animation_frames
 from microhands.cli import app
-from microhands.events import Event
+from microhands.control.region_shapes import Circle
 from microhands.experiments import EXPERIMENTS, Claim, measures, run_experiment, write_report
 from microhands.experiments.registry import (
     experiment1_claims,
@@ -29,10 +27,12 @@ from microhands.experiments.registry import (
     experiment3_claims,
     lyapunov_claim,
 )
-from microhands.regions import Circle
-from microhands.result import SimulationResult, describe
+from microhands.figures import plotting
+from microhands.figures.animation import animate, animation_frames
 from microhands.scenario import parse_scenario
 from microhands.simulator import simulate
+from microhands.storage.events import Event
+from microhands.storage.result import SimulationResult, describe
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 PNG = b"\x89PNG\r\n\x1a\n"

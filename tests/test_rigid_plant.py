@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from microhands.interface import Command, Measurement, RigDescription
-from microhands.parameters import ObjectSpec, RigSpec
+from microhands.physics.parameters import ObjectSpec, RigSpec
 from microhands.simulator import simulate
 from tests.conftest import FOV_CENTRE, grasp_layout, make_setup
 

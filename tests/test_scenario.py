@@ -7,12 +7,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from microhands.config import MeasurementSpec, TimingSpec
-from microhands.controllers import HoldController, OpenLoopController
+from microhands.config import TimingSpec
+from microhands.control.simple import HoldController, OpenLoopController
 from microhands.errors import ScenarioError
 from microhands.interface import Measurement, RigDescription
-from microhands.parameters import RigSpec
+from microhands.physics.parameters import RigSpec
 from microhands.scenario import Scenario, load_scenario, parse_scenario
+from microhands.vision.measurement import MeasurementSpec
 
 EXAMPLES = sorted((Path(__file__).parents[1] / "examples").glob("*.yaml"))
 

@@ -8,32 +8,25 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from microhands.control.paper_config import PaperControllerConfig
+from microhands.control.paper_controller import PaperController
+from microhands.control.region_scaling import ConstantScaling, PiecewisePolynomialScaling
+from microhands.control.region_shapes import Circle, Ellipse, Intersection, Rectangle, Ring
+from microhands.control.regions import DynamicRegion, ReferencePoint
+from microhands.control.stage_control import (
+    CircleTrajectory,
+    HoldTrajectory,
+    LineTrajectory,
+    StageGains,
+)
 from microhands.errors import ScenarioError
 from microhands.interface import Measurement, RigDescription
 from microhands.lyapunov import true_omega_per_s
-from microhands.paper_controller import PaperController, PaperControllerConfig
-from microhands.regions import (
-    Circle,
-    ConstantScaling,
-    DynamicRegion,
-    Ellipse,
-    Intersection,
-    PiecewisePolynomialScaling,
-    Rectangle,
-    ReferencePoint,
-    Ring,
-)
 from microhands.scenario import (
     PaperControllerSection,
     RegionSection,
     StageGainsSection,
     parse_scenario,
-)
-from microhands.stage_control import (
-    CircleTrajectory,
-    HoldTrajectory,
-    LineTrajectory,
-    StageGains,
 )
 
 EXAMPLE = Path(__file__).parents[1] / "examples" / "two_hands_circle.yaml"

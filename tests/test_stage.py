@@ -5,10 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from microhands.controllers import OpenLoopController
-from microhands.layout import FingertipSpec, Layout
-from microhands.parameters import RigSpec, StageSpec
-from microhands.reference import stage_step_check
+from microhands.control.simple import OpenLoopController
+from microhands.experiments.physics_checks import stage_step_check
+from microhands.physics.layout import FingertipSpec, Layout
+from microhands.physics.parameters import RigSpec, StageSpec
 from microhands.simulator import simulate
 from tests.conftest import make_setup
 

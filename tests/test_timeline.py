@@ -6,17 +6,13 @@ import numpy as np
 import pytest
 
 from microhands.config import SimulationSetup, TimingSpec
-from microhands.errors import ScenarioError
-from microhands.interface import AdaptiveController, Measurement, RigDescription
-from microhands.layout import FingertipSpec, HandSpec, Layout
-from microhands.lyapunov import true_omega_per_s
-from microhands.paper_controller import PaperController, PaperControllerConfig
-from microhands.parameters import ObjectSpec, RigSpec
-from microhands.regions import Circle, DynamicRegion, PiecewisePolynomialScaling, ReferencePoint
-from microhands.scenario import parse_scenario
-from microhands.simulator import simulate
-from microhands.stage_control import CircleTrajectory, HoldTrajectory, LineTrajectory
-from microhands.timeline import (
+from microhands.control.paper_config import PaperControllerConfig
+from microhands.control.paper_controller import PaperController
+from microhands.control.region_scaling import PiecewisePolynomialScaling
+from microhands.control.region_shapes import Circle
+from microhands.control.regions import DynamicRegion, ReferencePoint
+from microhands.control.stage_control import CircleTrajectory, HoldTrajectory, LineTrajectory
+from microhands.control.timeline import (
     AllOf,
     AtTime,
     InsideRegion,
@@ -35,6 +31,13 @@ from microhands.timeline import (
     TaskController,
     object_gap_um,
 )
+from microhands.errors import ScenarioError
+from microhands.interface import AdaptiveController, Measurement, RigDescription
+from microhands.lyapunov import true_omega_per_s
+from microhands.physics.layout import FingertipSpec, HandSpec, Layout
+from microhands.physics.parameters import ObjectSpec, RigSpec
+from microhands.scenario import parse_scenario
+from microhands.simulator import simulate
 
 PERIOD = 1.0 / 210.0
 CIRCLES = np.full((2, 2), 4.0)  # two objects of radius 4 µm

@@ -3,28 +3,28 @@
 Units throughout: µm, s, pN (see :mod:`microhands.units`).
 """
 
-from microhands.config import MeasurementSpec as MeasurementSpec
 from microhands.config import SimulationSetup as SimulationSetup
 from microhands.config import TimingSpec as TimingSpec
-from microhands.controllers import HoldController as HoldController
-from microhands.controllers import OpenLoopController as OpenLoopController
-from microhands.events import Event as Event
+from microhands.control.simple import HoldController as HoldController
+from microhands.control.simple import OpenLoopController as OpenLoopController
 from microhands.interface import Command as Command
 from microhands.interface import Controller as Controller
 from microhands.interface import Measurement as Measurement
 from microhands.interface import RigDescription as RigDescription
-from microhands.layout import FingertipSpec as FingertipSpec
-from microhands.layout import HandSpec as HandSpec
-from microhands.layout import Layout as Layout
-from microhands.parameters import BeadSpec as BeadSpec
-from microhands.parameters import Medium as Medium
-from microhands.parameters import ObjectSpec as ObjectSpec
-from microhands.parameters import RigSpec as RigSpec
-from microhands.parameters import StageSpec as StageSpec
-from microhands.parameters import TrapSpec as TrapSpec
-from microhands.result import SimulationResult as SimulationResult
-from microhands.result import load_result as load_result
+from microhands.physics.layout import FingertipSpec as FingertipSpec
+from microhands.physics.layout import HandSpec as HandSpec
+from microhands.physics.layout import Layout as Layout
+from microhands.physics.parameters import BeadSpec as BeadSpec
+from microhands.physics.parameters import Medium as Medium
+from microhands.physics.parameters import ObjectSpec as ObjectSpec
+from microhands.physics.parameters import RigSpec as RigSpec
+from microhands.physics.parameters import StageSpec as StageSpec
+from microhands.physics.parameters import TrapSpec as TrapSpec
 from microhands.simulator import simulate as simulate
+from microhands.storage.events import Event as Event
+from microhands.storage.result import SimulationResult as SimulationResult
+from microhands.storage.result import load_result as load_result
+from microhands.vision.measurement import MeasurementSpec as MeasurementSpec
 
 __all__ = [
     "BeadSpec",

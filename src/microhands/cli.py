@@ -24,8 +24,8 @@ from microhands.scenario import Scenario, load_scenario
 if TYPE_CHECKING:
     from rich.progress import TaskID
 
-    from microhands.regions import Region
-    from microhands.result import SimulationResult
+    from microhands.control.region_shapes import Region
+    from microhands.storage.result import SimulationResult
 
 BAD_INPUT = 2
 RUN_FAILED = 1
@@ -132,8 +132,8 @@ def plot(
     ] = None,
 ) -> None:
     """Draw FOV snapshot panels and an overview figure of a result file."""
-    from microhands import plotting
-    from microhands.result import load_result
+    from microhands.figures import plotting
+    from microhands.storage.result import load_result
 
     if not result_file.is_file():
         _fail(f"{result_file}: no such result file")
@@ -263,7 +263,7 @@ def check_physics() -> None:
     """
     from rich.console import Console
 
-    from microhands.reference import all_checks, format_check
+    from microhands.experiments.physics_checks import all_checks, format_check
 
     console = Console(stderr=True)
     with console.status("simulating reference problems…"):
@@ -274,7 +274,7 @@ def check_physics() -> None:
 
 def _pixel_size(text: str | None, from_file: tuple[float, float] | None) -> tuple[float, float]:
     """``--pixel-size-um`` (``S`` or ``SX,SY``), else the file's calibration, else the rig's."""
-    from microhands.detection import DEFAULT_PIXEL_SIZE_UM
+    from microhands.vision.detection import DEFAULT_PIXEL_SIZE_UM
 
     if text is None:
         return from_file or DEFAULT_PIXEL_SIZE_UM
@@ -312,10 +312,10 @@ def detect(
     Positions are in the FOV frame (µm, origin at the image corner); flags say when a body was
     missed (position predicted) or its identity lost.
     """
-    from microhands.camera_loop import track_stack, write_tracks
-    from microhands.detection import DetectorSpec
-    from microhands.tiff_stack import read_tiff_stack
-    from microhands.tracking import TrackerSpec
+    from microhands.vision.camera_loop import track_stack, write_tracks
+    from microhands.vision.detection import DetectorSpec
+    from microhands.vision.tiff_stack import read_tiff_stack
+    from microhands.vision.tracking import TrackerSpec
 
     if out.suffix not in (".csv", ".nc"):
         _fail(f"--out {out}: expected a .csv or .nc file name")
@@ -371,10 +371,10 @@ def scenario_grid(
     """Write a gather scenario: N caged objects on a square grid, one circle to enter.
 
     The circle holds the N hands at packing fraction 0.5; every number and its reason is in the
-    file's comments (see microhands.scenario.grid).
+    file's comments (see microhands.experiments.gather_scenario).
     """
+    from microhands.experiments.gather_scenario import grid_scenario_yaml
     from microhands.scenario import parse_scenario
-    from microhands.scenario.grid import grid_scenario_yaml
 
     if seed < 0:
         _fail(f"--seed: must be >= 0 (got {seed})")
@@ -388,7 +388,7 @@ def scenario_grid(
         scenario.to_setup()
     except (ValueError, ScenarioError) as error:
         _fail(str(error))
-    from microhands.atomic import write_atomically
+    from microhands.storage.atomic import write_atomically
 
     try:
         write_atomically(out, lambda name: Path(name).write_text(text, encoding="utf-8"))

@@ -13,7 +13,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from microhands.config import SimulationSetup
-from microhands.result import SimulationResult
+from microhands.storage.result import SimulationResult
 
 FloatArray = NDArray[np.float64]
 

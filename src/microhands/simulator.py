@@ -15,15 +15,15 @@ from numpy.typing import NDArray
 from rich.progress import Progress
 
 from microhands.config import SimulationSetup
-from microhands.contact_plant import ContactPlant
 from microhands.errors import SimulationError
-from microhands.events import Event
 from microhands.interface import AdaptiveController, Command, Controller, RigDescription
 from microhands.lyapunov import lyapunov_parts
-from microhands.measurement import GaussianDelayedMeasurement, MeasurementModel
-from microhands.plant import FrameReport, Plant
-from microhands.result import SimulationResult, describe
-from microhands.rigid_plant import RigidGraspPlant
+from microhands.physics.contact_plant import ContactPlant
+from microhands.physics.plant import FrameReport, Plant
+from microhands.physics.rigid_plant import RigidGraspPlant
+from microhands.storage.events import Event
+from microhands.storage.result import SimulationResult, describe
+from microhands.vision.measurement import GaussianDelayedMeasurement, MeasurementModel
 
 FloatArray = NDArray[np.float64]
 
@@ -38,9 +38,9 @@ def package_version() -> str:
 
 def make_plant(setup: SimulationSetup, rng: np.random.Generator) -> Plant:
     """The plant named by ``setup.plant``."""
-    if setup.plant == "rigid":
-        return RigidGraspPlant(setup, rng)
-    return ContactPlant(setup, rng)
+    kind = RigidGraspPlant if setup.plant == "rigid" else ContactPlant
+    timing = setup.timing
+    return kind(setup.rig, setup.layout, timing.control_period_s, rng, substeps=timing.substeps)
 
 
 def make_measurement(setup: SimulationSetup, rng: np.random.Generator) -> MeasurementModel:
@@ -49,7 +49,7 @@ def make_measurement(setup: SimulationSetup, rng: np.random.Generator) -> Measur
     feedback = setup.measurement.camera
     if feedback is None:
         return GaussianDelayedMeasurement(setup.measurement, rng)
-    from microhands.camera_loop import CameraMeasurement
+    from microhands.vision.camera_loop import CameraMeasurement
 
     layout = setup.layout
     return CameraMeasurement(

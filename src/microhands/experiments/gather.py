@@ -1,8 +1,8 @@
 """Success of a gather (or sort) task, measured from a result file alone.
 
-For the scenarios of :mod:`microhands.scenario.grid`: each hand's region is a circle that the
-controller aims at, ``margin_um`` smaller than the circle the task asks for (exp1's convention).
-:func:`measure_gather` reports
+For the scenarios of :mod:`microhands.experiments.gather_scenario`: each hand's region is a circle
+that the controller aims at, ``margin_um`` smaller than the circle the task asks for (exp1's
+convention). :func:`measure_gather` reports
 
 * when every object first lies inside its task circle (strictly: centre distance ≤ R, no
   tolerance), the fraction of recorded frames from then on on which they all still do, and the
@@ -11,7 +11,8 @@ controller aims at, ``margin_um`` smaller than the circle the task asks for (exp
   :data:`STAY_S` of staying;
 * the smallest centre distance between fingertips of different hands over the run, against the
   task's r (exp1's reading, 8.25 µm between centres; the controller keeps a larger one, see
-  :mod:`microhands.scenario.grid`), :data:`~.measures.DISTANCE_TOLERANCE_UM` below it allowed;
+  :mod:`microhands.experiments.gather_scenario`), :data:`~.measures.DISTANCE_TOLERANCE_UM` below it
+  allowed;
 * ``bead_escape`` events, and contacts (``contact_begin`` events) between bodies of different
   hands: a bead and a bead or object of another hand, or two objects;
 * the smallest surface gap between objects (of different hands, as each hand holds one).
@@ -30,10 +31,10 @@ from dataclasses import asdict, dataclass
 import numpy as np
 from scipy.spatial import cKDTree
 
+from microhands.control.region_shapes import Circle
 from microhands.experiments import measures as m
-from microhands.regions import Circle
-from microhands.result import SimulationResult
-from microhands.scenario.grid import AIM_MARGIN_UM, COLLISION_DISTANCE_UM
+from microhands.experiments.gather_scenario import AIM_MARGIN_UM, COLLISION_DISTANCE_UM
+from microhands.storage.result import SimulationResult
 
 STAY_S = 5.0
 """Shortest time at the end of a run for which every object must stay inside."""
@@ -154,7 +155,7 @@ def measure_gather(
     Parameters
     ----------
     result
-        The run, e.g. from :func:`~microhands.result.load_result`.
+        The run, e.g. from :func:`~microhands.storage.result.load_result`.
     margin_um
         How much larger each task circle is than the controller's.
     r_um

@@ -1,6 +1,6 @@
 """Measures of a recorded run for the paper's claims, and the :class:`Claim` they produce.
 
-Everything here reads a :class:`~microhands.result.SimulationResult` alone. Definitions:
+Everything here reads a :class:`~microhands.storage.result.SimulationResult` alone. Definitions:
 
 * an object is *inside its region* at a frame when it lies at most :data:`INSIDE_TOLERANCE_UM`
   outside it (:func:`region_excess_um`, from the region shapes of the result's scenario), or,
@@ -29,8 +29,8 @@ import numpy as np
 import yaml
 from numpy.typing import NDArray
 
-from microhands.regions import Region
-from microhands.result import SimulationResult
+from microhands.control.region_shapes import Region
+from microhands.storage.result import SimulationResult
 
 FloatArray = NDArray[np.float64]
 

@@ -17,11 +17,11 @@ from pathlib import Path
 
 import numpy as np
 
+from microhands.control.region_shapes import Circle, Region
 from microhands.errors import ScenarioError
 from microhands.experiments import measures as m
 from microhands.experiments.measures import Claim, check
-from microhands.regions import Circle, Region
-from microhands.result import SimulationResult
+from microhands.storage.result import SimulationResult
 
 
 @dataclass(frozen=True, kw_only=True)

@@ -14,8 +14,8 @@ from typing import Literal
 from microhands.experiments.measures import Claim, region_shapes_over_time
 from microhands.experiments.registry import Experiment, get_experiment, lyapunov_claim
 from microhands.interface import Command, Controller, Measurement, RigDescription
-from microhands.result import SimulationResult
 from microhands.scenario import MeasurementSection, Scenario, parse_scenario
+from microhands.storage.result import SimulationResult
 
 Plant = Literal["contact", "rigid"]
 
@@ -143,7 +143,7 @@ def run_experiment(
     animation
         Also write the GIF.
     max_frames
-        Largest number of frames in the GIF (:func:`microhands.animation.animate`).
+        Largest number of frames in the GIF (:func:`microhands.figures.animation.animate`).
     on_progress
         Called with the fraction of the run simulated, every frame, and with 1.0 once the
         simulation is done (before the figures).
@@ -153,8 +153,8 @@ def run_experiment(
     ExperimentOutcome
         Claims, files, wall time.
     """
-    from microhands import plotting
-    from microhands.animation import animate
+    from microhands.figures import plotting
+    from microhands.figures.animation import animate
     from microhands.interface import AdaptiveController
     from microhands.simulator import simulate
 

@@ -4,7 +4,7 @@ A scenario has the sections ``physics``, ``rig``, ``bead``, ``objects``, ``hands
 ``fingertips``, ``controller``, ``timing``, ``measurement``, ``plant``, ``seed``, ``output`` and
 ``timeline``;
 only ``fingertips`` and ``timing`` are required, every other field defaults to the value of the
-matching dataclass in :mod:`microhands.parameters`, :mod:`microhands.layout` or
+matching dataclass in :mod:`microhands.physics.parameters`, :mod:`microhands.physics.layout` or
 :mod:`microhands.config`. Units are those of :mod:`microhands.units` and are part of the key
 names. Example (see ``examples/`` for complete files)::
 
@@ -20,7 +20,7 @@ names. Example (see ``examples/`` for complete files)::
 
 The controller is ``hold``, ``open_loop`` or ``paper``, the paper's cooperative controller
 (:class:`PaperControllerSection`; every constant of
-:class:`~microhands.paper_controller.PaperControllerConfig` is a field of the same name)::
+:class:`~microhands.control.paper_config.PaperControllerConfig` is a field of the same name)::
 
     controller:
       kind: paper
@@ -35,7 +35,7 @@ The controller is ``hold``, ``open_loop`` or ``paper``, the paper's cooperative 
       stage_trajectory: {kind: hold, position_um: [0.0, 0.0]}
 
 ``timeline`` (top level, only with ``controller.kind: paper``) is a list of phases run by
-:class:`~microhands.timeline.TaskController`; each phase starts once, the first frame its
+:class:`~microhands.control.timeline.TaskController`; each phase starts once, the first frame its
 ``start`` condition holds, applies its ``actions`` in order, and is finished the first frame its
 ``done`` condition holds (no ``done``: when it starts). Each condition and action is a mapping
 with one key: conditions ``at_time_s``, ``objects_in_contact {first, second, gap_um}``,
@@ -80,55 +80,59 @@ from microhands.scenario._base import Positive as Positive
 from microhands.scenario._base import PositiveVec2 as PositiveVec2
 from microhands.scenario._base import PositiveVec4 as PositiveVec4
 from microhands.scenario._base import Vec2 as Vec2
-from microhands.scenario.controllers import CircleTrajectorySection as CircleTrajectorySection
-from microhands.scenario.controllers import ControllerSection as ControllerSection
-from microhands.scenario.controllers import HoldControllerSection as HoldControllerSection
-from microhands.scenario.controllers import HoldTrajectorySection as HoldTrajectorySection
-from microhands.scenario.controllers import LineTrajectorySection as LineTrajectorySection
-from microhands.scenario.controllers import OpenLoopControllerSection as OpenLoopControllerSection
-from microhands.scenario.controllers import PaperControllerSection as PaperControllerSection
-from microhands.scenario.controllers import StageGainsSection as StageGainsSection
-from microhands.scenario.controllers import StageTrajectorySection as StageTrajectorySection
+from microhands.scenario.controller_section import (
+    CircleTrajectorySection as CircleTrajectorySection,
+)
+from microhands.scenario.controller_section import ControllerSection as ControllerSection
+from microhands.scenario.controller_section import HoldControllerSection as HoldControllerSection
+from microhands.scenario.controller_section import HoldTrajectorySection as HoldTrajectorySection
+from microhands.scenario.controller_section import LineTrajectorySection as LineTrajectorySection
+from microhands.scenario.controller_section import (
+    OpenLoopControllerSection as OpenLoopControllerSection,
+)
+from microhands.scenario.controller_section import PaperControllerSection as PaperControllerSection
+from microhands.scenario.controller_section import StageGainsSection as StageGainsSection
+from microhands.scenario.controller_section import StageTrajectorySection as StageTrajectorySection
 from microhands.scenario.document import Scenario as Scenario
 from microhands.scenario.loading import load_scenario as load_scenario
 from microhands.scenario.loading import parse_scenario as parse_scenario
-from microhands.scenario.regions import CircleShapeSection as CircleShapeSection
-from microhands.scenario.regions import ConstantScalingSection as ConstantScalingSection
-from microhands.scenario.regions import EllipseShapeSection as EllipseShapeSection
-from microhands.scenario.regions import IntersectionShapeSection as IntersectionShapeSection
-from microhands.scenario.regions import Paper59ScalingSection as Paper59ScalingSection
-from microhands.scenario.regions import PiecewiseScalingSection as PiecewiseScalingSection
-from microhands.scenario.regions import RectangleShapeSection as RectangleShapeSection
-from microhands.scenario.regions import ReferenceSection as ReferenceSection
-from microhands.scenario.regions import RegionSection as RegionSection
-from microhands.scenario.regions import RegionShapeSection as RegionShapeSection
-from microhands.scenario.regions import RingShapeSection as RingShapeSection
-from microhands.scenario.regions import ScalingSection as ScalingSection
-from microhands.scenario.rig import WATER_RANGE_K as WATER_RANGE_K
-from microhands.scenario.rig import BeadSection as BeadSection
-from microhands.scenario.rig import FingertipSection as FingertipSection
-from microhands.scenario.rig import HandSection as HandSection
-from microhands.scenario.rig import MeasurementSection as MeasurementSection
-from microhands.scenario.rig import ObjectSection as ObjectSection
-from microhands.scenario.rig import OutputSection as OutputSection
-from microhands.scenario.rig import PhysicsSection as PhysicsSection
-from microhands.scenario.rig import RigSection as RigSection
-from microhands.scenario.rig import StageSection as StageSection
-from microhands.scenario.rig import TimingSection as TimingSection
-from microhands.scenario.rig import TrapSection as TrapSection
-from microhands.scenario.timeline import ActionSection as ActionSection
-from microhands.scenario.timeline import ConditionSection as ConditionSection
-from microhands.scenario.timeline import HandsRegionSection as HandsRegionSection
-from microhands.scenario.timeline import HandsScalingSection as HandsScalingSection
-from microhands.scenario.timeline import InsideRegionSection as InsideRegionSection
-from microhands.scenario.timeline import MergeSection as MergeSection
-from microhands.scenario.timeline import ObjectsInContactSection as ObjectsInContactSection
-from microhands.scenario.timeline import PhaseFinishedSection as PhaseFinishedSection
-from microhands.scenario.timeline import PhaseSection as PhaseSection
-from microhands.scenario.timeline import ReleaseSection as ReleaseSection
-from microhands.scenario.timeline import RotateAtSection as RotateAtSection
-from microhands.scenario.timeline import RotateToSection as RotateToSection
-from microhands.scenario.timeline import ScaleFormationSection as ScaleFormationSection
-from microhands.scenario.timeline import StageReachedSection as StageReachedSection
+from microhands.scenario.region_section import CircleShapeSection as CircleShapeSection
+from microhands.scenario.region_section import ConstantScalingSection as ConstantScalingSection
+from microhands.scenario.region_section import EllipseShapeSection as EllipseShapeSection
+from microhands.scenario.region_section import IntersectionShapeSection as IntersectionShapeSection
+from microhands.scenario.region_section import Paper59ScalingSection as Paper59ScalingSection
+from microhands.scenario.region_section import PiecewiseScalingSection as PiecewiseScalingSection
+from microhands.scenario.region_section import RectangleShapeSection as RectangleShapeSection
+from microhands.scenario.region_section import ReferenceSection as ReferenceSection
+from microhands.scenario.region_section import RegionSection as RegionSection
+from microhands.scenario.region_section import RegionShapeSection as RegionShapeSection
+from microhands.scenario.region_section import RingShapeSection as RingShapeSection
+from microhands.scenario.region_section import ScalingSection as ScalingSection
+from microhands.scenario.rig_section import WATER_RANGE_K as WATER_RANGE_K
+from microhands.scenario.rig_section import BeadSection as BeadSection
+from microhands.scenario.rig_section import FingertipSection as FingertipSection
+from microhands.scenario.rig_section import HandSection as HandSection
+from microhands.scenario.rig_section import MeasurementSection as MeasurementSection
+from microhands.scenario.rig_section import ObjectSection as ObjectSection
+from microhands.scenario.rig_section import OutputSection as OutputSection
+from microhands.scenario.rig_section import PhysicsSection as PhysicsSection
+from microhands.scenario.rig_section import RigSection as RigSection
+from microhands.scenario.rig_section import StageSection as StageSection
+from microhands.scenario.rig_section import TimingSection as TimingSection
+from microhands.scenario.rig_section import TrapSection as TrapSection
+from microhands.scenario.timeline_section import ActionSection as ActionSection
+from microhands.scenario.timeline_section import ConditionSection as ConditionSection
+from microhands.scenario.timeline_section import HandsRegionSection as HandsRegionSection
+from microhands.scenario.timeline_section import HandsScalingSection as HandsScalingSection
+from microhands.scenario.timeline_section import InsideRegionSection as InsideRegionSection
+from microhands.scenario.timeline_section import MergeSection as MergeSection
+from microhands.scenario.timeline_section import ObjectsInContactSection as ObjectsInContactSection
+from microhands.scenario.timeline_section import PhaseFinishedSection as PhaseFinishedSection
+from microhands.scenario.timeline_section import PhaseSection as PhaseSection
+from microhands.scenario.timeline_section import ReleaseSection as ReleaseSection
+from microhands.scenario.timeline_section import RotateAtSection as RotateAtSection
+from microhands.scenario.timeline_section import RotateToSection as RotateToSection
+from microhands.scenario.timeline_section import ScaleFormationSection as ScaleFormationSection
+from microhands.scenario.timeline_section import StageReachedSection as StageReachedSection
 
 __all__ = ["Scenario", "load_scenario", "parse_scenario"]

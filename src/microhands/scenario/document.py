@@ -17,12 +17,11 @@ import numpy as np
 import yaml
 from pydantic import Field, model_validator
 
-from microhands import geometry
 from microhands.config import PlantKind, SimulationSetup, TimingSpec
 from microhands.errors import ScenarioError
 from microhands.interface import Controller
-from microhands.layout import FingertipSpec, HandSpec, Layout
-from microhands.parameters import (
+from microhands.physics.layout import FingertipSpec, HandSpec, Layout, find_overlaps
+from microhands.physics.parameters import (
     BeadSpec,
     Medium,
     ObjectSpec,
@@ -31,8 +30,8 @@ from microhands.parameters import (
     TrapSpec,
 )
 from microhands.scenario._base import Index, _FieldError, _Section, _tupled
-from microhands.scenario.controllers import ControllerSection, HoldControllerSection
-from microhands.scenario.rig import (
+from microhands.scenario.controller_section import ControllerSection, HoldControllerSection
+from microhands.scenario.rig_section import (
     BeadSection,
     FingertipSection,
     HandSection,
@@ -43,7 +42,7 @@ from microhands.scenario.rig import (
     RigSection,
     TimingSection,
 )
-from microhands.scenario.timeline import PhaseSection, _prefixed, _TimelineSizes
+from microhands.scenario.timeline_section import PhaseSection, _prefixed, _TimelineSizes
 
 
 class Scenario(_Section):
@@ -152,7 +151,7 @@ class Scenario(_Section):
             )
         except ValueError as error:
             raise ScenarioError(str(error)) from None
-        overlaps = geometry.find_overlaps(layout, rig)
+        overlaps = find_overlaps(layout, rig)
         if overlaps:
             raise ScenarioError("initial overlap: " + "; ".join(overlaps))
         return SimulationSetup(
@@ -167,14 +166,14 @@ class Scenario(_Section):
     def make_controller(self, setup: SimulationSetup) -> Controller:
         """Return a fresh controller of the kind the scenario names, sized for ``setup``.
 
-        With a ``timeline`` it is a :class:`~microhands.timeline.TaskController` wrapping the
-        paper's controller.
+        With a ``timeline`` it is a :class:`~microhands.control.timeline.TaskController` wrapping
+        the paper's controller.
         """
         controller = self.controller.build(setup)
         if not self.timeline:
             return controller
-        from microhands.paper_controller import PaperController
-        from microhands.timeline import TaskController
+        from microhands.control.paper_controller import PaperController
+        from microhands.control.timeline import TaskController
 
         assert isinstance(controller, PaperController)  # checked by _check_timeline
         phases = [phase.build(setup, f"timeline.{i}") for i, phase in enumerate(self.timeline)]

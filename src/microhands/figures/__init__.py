@@ -1,0 +1,1 @@
+"""Plots and animations from result files. Imports no plant and no controller."""

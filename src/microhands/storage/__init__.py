@@ -1,0 +1,1 @@
+"""Result files, events and atomic writes. Imports no plant and no controller."""

@@ -1,0 +1,3 @@
+"""The camera side: synthetic camera, detection, tracking, TIFF stacks, the camera measurement
+loop and the measurement models.
+"""
