@@ -1,4 +1,4 @@
-"""Benchmarks of microhands (issue 6): controller step, full-physics runs, solve_ivp peer, memory.
+"""Benchmarks of microhands: controller step, full-physics runs, solve_ivp peer, memory.
 
 Usage::
 

@@ -1,4 +1,4 @@
-"""The solve_ivp peer of the exp1 benchmark (issue 6): the same closed loop, written without
+"""The solve_ivp peer of the exp1 benchmark: the same closed loop, written without
 microhands' plant.
 
 Usage::

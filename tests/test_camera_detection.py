@@ -1,4 +1,4 @@
-"""Synthetic camera, detection and tracking (issue 5, offline half) on the paper's scene.
+"""Synthetic camera, detection and tracking (camera loop, offline half) on the paper's scene.
 
 The scene: two objects (radius 4 µm, or ellipses 5 × 3.2 µm) each caged by four beads of radius
 2.5 µm whose centres sit 6.55 µm from the object's centre (0.05 µm clearance), in the

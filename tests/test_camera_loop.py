@@ -1,4 +1,4 @@
-"""Issue 5 closed loop: the paper's controller fed from the synthetic camera pipeline."""
+"""Closed loop: the paper's controller fed from the synthetic camera pipeline."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Issue 4 acceptance: the paper's three experiments, measured from their result files.
+"""The paper's three experiments, measured from their result files.
 
 Each experiment runs once (module fixture) as `microhands reproduce` runs it, without the GIF;
 every claim of the paper is a measured :class:`~microhands.experiments.Claim` (thresholds in

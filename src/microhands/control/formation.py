@@ -19,7 +19,7 @@ so ``η_i = ∂P_i/∂y_i``. With ``λ_ij = λ_ji`` the pair contributes equal a
 
 Repositioning
 -------------
-Releasing fingertips (SPEC §5): the remaining fingertips of the hand keep their distances
+Releasing fingertips (docs/model.md §4): the remaining fingertips of the hand keep their distances
 (``S = I``) while the desired offsets of a released fingertip ``r`` to the others change as
 the formation moves. Let ``δ`` be the displacement of the centroid of the hand's non-released
 fingertips since the release began, ``m̂ = δ/|δ|`` its direction (angle ω) and ``c > 0`` the

@@ -1,7 +1,8 @@
 """The paper's cooperative controller: micro-hands with laser-driven fingertips and the stage.
 
-Every term of Section 3 (SPEC §4–8) is computed from measurements only, so the same object can
-drive a real rig. Per control step, for fingertip i of hand k (F fingertips, H hands):
+Every term of Section 3 of the paper (docs/model.md §3–7) is computed from measurements only,
+so the same object can drive a real rig. Per control step, for fingertip i of hand k
+(F fingertips, H hands):
 
 * region error Δξ_k and reference velocity ẋ_rk of the hand's dynamic region (9)–(15), (34);
 * formation interaction η_ki (16)–(18), with released fingertips' distances growing (19)–(25);

@@ -106,7 +106,7 @@ class PiecewisePolynomialScaling:
 
         (59) gives ``s = 7R/6`` (t ≤ 3 s), ``7R/6 + 2R(t−3)³/375 − R(t−3)²/25`` (3 < t < 8),
         ``5R/6`` (t ≥ 8). Since the circle (58) already contains R, (59) is read as the
-        *physical radius* (SPEC §10, Interpretation), and this returns the factor (59)/R:
+        *physical radius* (a choice: docs/model.md §3), and this returns the factor (59)/R:
         ``s(t) = 7/6 + 2(t−3)³/375 − (t−3)²/25``, going 7/6 → 5/6 with ``s`` and ``ṡ``
         continuous at 3 s and 8 s. Paired with ``Circle(radius_um=R)`` the region's radius is
         ``R·s(t)``: 7R/6 → 5R/6. R cancels in the factor; ``radius_um`` is only validated, so

@@ -1,4 +1,4 @@
-"""Dynamic regions (9)–(15) and the reference velocity (34) of SPEC §4 and §7.
+"""Dynamic regions (9)–(15) and the reference velocity (34) (docs/model.md §3).
 
 A region is the set ``{ΔX : h_l(ΔX) ≤ 0 for every l}`` in the scaled, shifted coordinates
 
@@ -45,7 +45,7 @@ class ReferencePoint:
         ``frame="fov"`` (µm).
     frame
         ``"stage"``: a place on the sample, ``x_o = position + v t``, ``ẋ_o = v``.
-        ``"fov"``: attached to the field of view (SPEC §4, Interpretation),
+        ``"fov"``: attached to the field of view (a choice: docs/model.md §3),
         ``x_o = z + position + v t``, ``ẋ_o = ż + v``, with z the stage position.
     velocity_um_s
         Constant drift v of the point in its frame (µm/s).
@@ -143,7 +143,7 @@ class DynamicRegion:
     strengths
         λ_l (> 0): one per constraint of ``shape``, or one value for all. Units: Q has units
         λ·µm^(2β), so λ sets how fast the region error grows (like distance^(2β−1) for the
-        un-normalised shapes, SPEC §4 Interpretation).
+        un-normalised shapes, docs/model.md §3).
     beta
         Integer exponent β > 2 (the paper uses 4).
     """

@@ -1,4 +1,4 @@
-"""Many-hands scenarios: N caged objects on a square grid and a gather task (issue 6).
+"""Many-hands scenarios: N caged objects on a square grid and a gather task.
 
 :func:`grid_scenario` returns the scenario document (the data that
 :func:`~microhands.scenario.parse_scenario` reads from YAML), :func:`grid_scenario_yaml` the same

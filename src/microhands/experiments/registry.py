@@ -3,7 +3,7 @@
 Each :class:`Experiment` names its packaged scenario (``microhands/scenarios/<name>.yaml``), the
 paper's snapshot times and the plain numbers its claims need (commanded rotations, released
 fingertips, stage goal), and a claim function that measures, from a recorded result alone, each
-outcome the paper reports (SPEC §10) as a :class:`~microhands.experiments.measures.Claim`.
+outcome the paper reports (docs/model.md §9) as a :class:`~microhands.experiments.measures.Claim`.
 Measures and thresholds: :mod:`microhands.experiments.measures`.
 """
 
@@ -35,7 +35,7 @@ class Experiment:
     title
         One line on what it shows.
     paper_outcome
-        The paper's reported outcome (SPEC §10).
+        The paper's reported outcome (docs/model.md §9).
     figures
         The paper's figures it mirrors.
     snapshot_times_s

@@ -1,4 +1,4 @@
-"""The paper's rigid-grasp plant, (5)–(8), with rotation (SPEC §3, Interpretation).
+"""The paper's rigid-grasp plant, (5)–(8), with rotation added (docs/model.md §2).
 
 Each hand and its object move as one rigid body centred on the object: fingertip i of hand k
 sits at ``y_ki = x_k + R(θ_k) ρ_ki`` with its body-frame offset ``ρ_ki`` fixed at the start.
