@@ -1,6 +1,11 @@
 """microhands: cooperative optical micro-manipulation with micro-hands and a robotic stage.
 
-Units throughout: µm, s, pN (see :mod:`microhands.units`).
+Units throughout: µm, s, pN (see :mod:`microhands.units`). The package is split into rooms:
+:mod:`microhands.physics` (the plant), :mod:`microhands.control` (the paper's law),
+:mod:`microhands.vision` (camera and measurement), :mod:`microhands.storage` (result files),
+:mod:`microhands.figures`, :mod:`microhands.scenario`, :mod:`microhands.experiments`, and at the
+top the controller seam :mod:`microhands.interface`, the run set-up :mod:`microhands.config` and
+the loop :mod:`microhands.simulator` (docs/architecture.md). The names below are the public API.
 """
 
 from microhands.config import SimulationSetup as SimulationSetup
