@@ -1,6 +1,7 @@
 """The ``microhands`` command line: ``validate``, ``run`` and ``plot`` scenario files,
-``reproduce`` the paper's experiments, ``check-physics``, ``detect`` beads and objects in a TIFF
-stack, ``scenario grid`` (write a many-hands gather scenario).
+``reproduce`` the paper's experiments (over many seeds with ``--seeds``), ``sweep`` a grid of
+scenario variants on Dask, ``check-physics``, ``detect`` beads and objects in a TIFF stack,
+``scenario grid`` (write a many-hands gather scenario).
 
 Bad input of any kind (see :mod:`microhands.scenario`) prints one line ``error: <message>`` to
 stderr and exits with code 2 before anything is written; a run that fails while it runs
@@ -206,9 +207,24 @@ def reproduce(
     animation: Annotated[
         bool, typer.Option("--animation/--no-animation", help="Write a GIF of each run.")
     ] = True,
+    seeds: Annotated[
+        int | None,
+        typer.Option(
+            help="Run each experiment over this many seeds (a sweep on Dask) and report each "
+            "claim's pass rate instead of one run's figures.",
+            show_default=False,
+        ),
+    ] = None,
+    workers: Annotated[
+        int | None, typer.Option(help="With --seeds: worker processes (default: one per core).")
+    ] = None,
+    scheduler: Annotated[
+        str | None, typer.Option(help="With --seeds: address of an existing Dask scheduler.")
+    ] = None,
 ) -> None:
     """Run the paper's experiments (Section 4): result files, figures, snapshots, animation,
-    report.md and summary.json with each claim of the paper measured, pass or fail.
+    report.md and summary.json with each claim of the paper measured, pass or fail. With
+    --seeds N: each experiment over N seeds, and report.md with each claim's pass rate.
 
     Exits 0 when the runs finished, whether or not every claim passed (FAIL lines say which).
     """
@@ -220,6 +236,11 @@ def reproduce(
 
     names = _reproduce_targets(experiment, out, plant)
     kind: Plant = "rigid" if plant == "rigid" else "contact"
+    if seeds is not None:
+        _check_engine_options(seeds, workers)
+        out.mkdir(exist_ok=True)
+        _reproduce_over_seeds(names, kind, seeds, out, workers, scheduler)
+        return
     out.mkdir(exist_ok=True)
     outcomes = []
     columns = (TextColumn("{task.description}"), BarColumn(), TimeElapsedColumn())
@@ -252,6 +273,88 @@ def reproduce(
     total = sum(len(o.claims) for o in outcomes)
     passed = sum(c.passed for o in outcomes for c in o.claims)
     typer.echo(f"{passed} of {total} claims pass; wrote {report_file} and {summary_file}")
+
+
+def _check_engine_options(seeds: int | None, workers: int | None) -> None:
+    from microhands.sweeps.spec import MAX_SEEDS
+
+    if seeds is not None and not 1 <= seeds <= MAX_SEEDS:
+        _fail(f"--seeds {seeds}: must be between 1 and {MAX_SEEDS}")
+    if workers is not None and not 1 <= workers <= 1024:
+        _fail(f"--workers {workers}: must be between 1 and 1024")
+
+
+def _engine_error(error: Exception) -> NoReturn:
+    """A Dask cluster that cannot be reached or started: one line, exit 1."""
+    _fail(f"cannot run on Dask: {type(error).__name__}: {error}", RUN_FAILED)
+
+
+def _reproduce_over_seeds(
+    names: list[str], plant: str, seeds: int, out: Path, workers: int | None, scheduler: str | None
+) -> None:
+    from microhands.sweeps.seeds import reproduce_over_seeds
+
+    try:
+        report = reproduce_over_seeds(
+            names, plant, seeds, out, workers=workers, scheduler=scheduler
+        )
+    except (OSError, TimeoutError) as error:
+        _engine_error(error)
+    for stem, outcome in report.outcomes.items():
+        dataset = outcome.dataset
+        typer.echo(f"{stem} over {seeds} seeds ({outcome.wall_time_s:.1f} s)")
+        if "claim" not in dataset.dims:
+            continue
+        rates = dataset["claim_passed"].mean("seed").values
+        for name, rate in zip(dataset["claim"].values, rates, strict=True):
+            typer.echo(f"  {rate:6.0%}  {name}")
+    typer.echo(f"wrote {report.report} ({report.wall_time_s:.1f} s)")
+
+
+@app.command()
+def sweep(
+    file: Annotated[Path, typer.Argument(help="Sweep YAML file.", show_default=False)],
+    out: Annotated[
+        Path, typer.Option("--out", "-o", help="Folder for the sweep (created if missing).")
+    ],
+    workers: Annotated[
+        int | None,
+        typer.Option(help="Worker processes of the local cluster (default: one per core)."),
+    ] = None,
+    scheduler: Annotated[
+        str | None,
+        typer.Option(help="Address of an existing Dask scheduler, e.g. tcp://host:8786."),
+    ] = None,
+) -> None:
+    """Run a sweep: every grid point × seed a Dask task; write sweep.nc, report.md, figures.
+
+    Finished runs are kept in OUT/tasks as they complete, and a rerun of the same command skips
+    them. Exits 0 when every run is done, 1 when some failed (each recorded with its error).
+    """
+    from microhands.sweeps.pipeline import execute_sweep
+    from microhands.sweeps.spec import load_sweep
+
+    _check_engine_options(None, workers)
+    try:
+        plan = load_sweep(file)
+    except ScenarioError as error:
+        _fail(str(error))
+    if out.exists() and not out.is_dir():
+        _fail(f"--out {out}: exists and is not a folder")
+    if not out.exists() and not out.parent.is_dir():
+        _fail(f"--out {out}: parent folder {out.parent} does not exist")
+    out.mkdir(exist_ok=True)
+    try:
+        outcome = execute_sweep(plan, out, workers=workers, scheduler=scheduler)
+    except (OSError, TimeoutError) as error:
+        _engine_error(error)
+    run = outcome.run
+    typer.echo(
+        f"{plan.n_tasks} runs: {run.ran} run now, {run.skipped} done before, {run.failed} failed; "
+        f"wrote {outcome.files['report']} and {outcome.files['data']} ({outcome.wall_time_s:.1f} s)"
+    )
+    if run.failed:
+        raise typer.Exit(RUN_FAILED)
 
 
 @app.command("check-physics")

@@ -85,6 +85,10 @@ class Claim:
         Unit of ``measured``.
     note
         How it was measured, when the name does not say it.
+    op, limit
+        The pass condition as data: ``measured op limit`` with ``op`` one of <, ≤, >, ≥, =, or
+        ``±`` for ``|measured − limit| ≤`` a tolerance; ``""`` when the claim has no number.
+        :meth:`worst` uses them to find the worst of several runs.
     """
 
     name: str
@@ -94,13 +98,21 @@ class Claim:
     passed: bool
     unit: str = ""
     note: str = ""
+    op: str = ""
+    limit: float = float("nan")
 
     def as_dict(self) -> dict[str, object]:
         """The claim as JSON-ready values (non-finite numbers as strings)."""
         measured = self.measured
         if not isinstance(measured, str):
             measured = float(measured) if np.isfinite(measured) else str(float(measured))
-        return {**dataclasses.asdict(self), "measured": measured, "passed": bool(self.passed)}
+        limit = float(self.limit) if np.isfinite(self.limit) else None
+        return {
+            **dataclasses.asdict(self),
+            "measured": measured,
+            "passed": bool(self.passed),
+            "limit": limit,
+        }
 
 
 _COMPARE = {
@@ -131,7 +143,24 @@ def check(
     text = threshold or f"{op} {limit:g} {unit}".strip()
     value = float(measured) if number else measured
     return Claim(name=name, paper_says=paper_says, measured=value, threshold=text,
-                 passed=passed, unit=unit, note=note)  # fmt: skip
+                 passed=passed, unit=unit, note=note, op=op, limit=float(limit))  # fmt: skip
+
+
+def worst_value(values: NDArray[np.float64], op: str, limit: float) -> float:
+    """The worst of several runs' measured values of one claim (NaN: a run without a number).
+
+    For ``<``/``≤`` the largest, for ``>``/``≥`` the smallest, for ``=`` and ``±`` the one
+    farthest from ``limit``; a NaN (a run that measured a word such as "never") is the worst of
+    all. ``op`` empty: NaN.
+    """
+    values = np.asarray(values, dtype=float)
+    if not op or values.size == 0 or np.isnan(values).any():
+        return float("nan")
+    if op in ("<", "≤"):
+        return float(values.max())
+    if op in (">", "≥"):
+        return float(values.min())
+    return float(values[np.argmax(np.abs(values - limit))])
 
 
 def frame_at(result: SimulationResult, time_s: float) -> int:

@@ -168,7 +168,8 @@ def _angle_claim(result: SimulationResult, hand: int, commanded: float, name: st
     return Claim(name=name, paper_says="hands rotate as commanded", measured=final,
                  threshold=f"{commanded:g}° ± {tolerance:g}°",
                  passed=bool(abs(final - commanded) <= tolerance), unit="°",
-                 note=f"hand {hand}'s measured angle at the end")  # fmt: skip
+                 note=f"hand {hand}'s measured angle at the end", op="±",
+                 limit=commanded)  # fmt: skip
 
 
 def experiment1_claims(result: SimulationResult, experiment: Experiment) -> list[Claim]:

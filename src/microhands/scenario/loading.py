@@ -112,6 +112,55 @@ def _describe(error: ErrorDetails, data: Any) -> str:
     return f"{'.'.join(loc) or '<top level>'}: {message}{got}"
 
 
+def read_yaml_mapping(text: str, *, source: str = "<string>", what: str = "scenario") -> dict:
+    """Read YAML text that must be a mapping (a scenario or a sweep file).
+
+    Parameters
+    ----------
+    text
+        The YAML text.
+    source
+        Name used at the start of error messages (the file name).
+    what
+        What the file should be, for the messages.
+
+    Raises
+    ------
+    ScenarioError
+        One line, for YAML that is not valid, empty, or not a mapping.
+    """
+    try:
+        data = yaml.load(text, Loader=_Loader)
+    except yaml.MarkedYAMLError as error:
+        mark = error.problem_mark
+        where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
+        raise ScenarioError(f"{source}: not valid YAML: {error.problem}{where}") from None
+    except yaml.YAMLError as error:
+        raise ScenarioError(f"{source}: not valid YAML: {' '.join(str(error).split())}") from None
+    if data is None:
+        raise ScenarioError(f"{source}: empty file, not a {what}")
+    if not isinstance(data, dict):
+        raise ScenarioError(
+            f"{source}: not a {what}: expected a mapping of sections (got {_show(data)})"
+        )
+    return data
+
+
+def validation_message(error: ValidationError, data: Any) -> str:
+    """The first error of a pydantic validation as one line (with the count of the others)."""
+    errors = error.errors()
+    more = f" [and {len(errors) - 1} more error(s)]" if len(errors) > 1 else ""
+    return " ".join(_describe(errors[0], data).split()) + more
+
+
+def validate_scenario(data: dict, *, source: str = "<string>") -> Scenario:
+    """Validate scenario data read from YAML; :class:`ScenarioError` (one line) if it fails."""
+    try:
+        return Scenario.model_validate(data)
+    except ValidationError as error:
+        raise ScenarioError(f"{source}: {validation_message(error, data)}") from None
+
+
 def parse_scenario(text: str, *, source: str = "<string>") -> Scenario:
     """Parse and validate scenario YAML.
 
@@ -133,27 +182,7 @@ def parse_scenario(text: str, *, source: str = "<string>") -> Scenario:
         One line naming the field and the value, for YAML that is not valid, not a mapping, or
         that fails validation (the first failure is reported, with the count of the others).
     """
-    try:
-        data = yaml.load(text, Loader=_Loader)
-    except yaml.MarkedYAMLError as error:
-        mark = error.problem_mark
-        where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
-        raise ScenarioError(f"{source}: not valid YAML: {error.problem}{where}") from None
-    except yaml.YAMLError as error:
-        raise ScenarioError(f"{source}: not valid YAML: {' '.join(str(error).split())}") from None
-    if data is None:
-        raise ScenarioError(f"{source}: empty file, not a scenario")
-    if not isinstance(data, dict):
-        raise ScenarioError(
-            f"{source}: not a scenario: expected a mapping of sections (got {_show(data)})"
-        )
-    try:
-        return Scenario.model_validate(data)
-    except ValidationError as error:
-        errors = error.errors()
-        more = f" [and {len(errors) - 1} more error(s)]" if len(errors) > 1 else ""
-        line = " ".join(_describe(errors[0], data).split())
-        raise ScenarioError(f"{source}: {line}{more}") from None
+    return validate_scenario(read_yaml_mapping(text, source=source), source=source)
 
 
 def load_scenario(path: str | Path) -> Scenario:
