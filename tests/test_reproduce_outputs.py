@@ -178,7 +178,8 @@ def test_run_experiment_writes_everything_and_the_report(
     assert first["seed"] == 1 and first["plant"] == "contact"
     assert all((out / f).is_file() for f in first["files"].values())
     claim = first["claims"][0]
-    assert set(claim) == {"name", "paper_says", "measured", "threshold", "passed", "unit", "note"}
+    assert set(claim) == {"name", "paper_says", "measured", "threshold", "passed", "unit", "note",
+                          "op", "limit"}  # fmt: skip
     assert [c["passed"] for c in first["claims"]] == [c.passed for c in contact.claims]
 
 

@@ -22,6 +22,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import dask
 from rich.console import Console
 from rich.progress import (
     BarColumn,
@@ -41,6 +42,17 @@ TASKS_FOLDER = "tasks"
 RESULTS_FOLDER = "results"
 SCHEDULER_TIMEOUT_S = 30
 """How long to wait for an existing scheduler to answer."""
+WORKER_CONFIG = {
+    "distributed.worker.profile.enabled": False,
+    "distributed.admin.tick.interval": "1s",
+    "distributed.admin.system-monitor.interval": "5s",
+    "distributed.worker.memory.monitor-interval": "1s",
+}
+"""Dask settings for the LocalCluster's workers. A worker's housekeeping in its own process (the
+statistical profiler sampling the task's thread every 10 ms, the 20 ms event-loop tick, the
+system monitor) takes the GIL from a task whose frames are mostly Python: measured here, exp1
+ran 12 % slower inside a default worker than in a plain process, and as fast with these
+settings (docs/sweeps.md gives them for the workers of a cluster too)."""
 
 
 def sweep_tasks(plan: SweepPlan) -> list[SweepTask]:
@@ -138,8 +150,14 @@ def open_client(
         cluster = None
     else:
         n = workers or os.cpu_count() or 1
-        cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                               dashboard_address=None, silence_logs=logging.ERROR)  # fmt: skip
+        with dask.config.set(WORKER_CONFIG):
+            cluster = LocalCluster(
+                n_workers=n,
+                threads_per_worker=1,
+                processes=True,
+                dashboard_address=None,
+                silence_logs=logging.CRITICAL,
+            )
         client = Client(cluster)
     try:
         client.register_plugin(NumbaWorkerSetup(warmup))

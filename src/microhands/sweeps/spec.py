@@ -53,7 +53,7 @@ class SweepFile(BaseModel):
 
     base: Annotated[str, Field(min_length=1)]
     plant: Literal["contact", "rigid"] | None = None
-    vary: dict[str, Annotated[list[Scalar | list[Scalar]], Field(min_length=1)]] = {}
+    vary: dict[str, Annotated[list[Scalar | list[Scalar] | None], Field(min_length=1)]] = {}
     seeds: Annotated[int, Field(ge=1, le=MAX_SEEDS)] = 1
     root_seed: Annotated[int, Field(ge=0, lt=2**63)] | None = None
     measures: list[str] | None = None

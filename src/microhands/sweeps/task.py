@@ -8,8 +8,10 @@ from __future__ import annotations
 
 import hashlib
 import json
+import tempfile
 import time
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 from microhands.experiments.registry import get_experiment
@@ -104,7 +106,11 @@ def run_task(task: SweepTask) -> TaskOutcome:
             function = MEASURES[name]
             assert function is not None
             values[name] = float(function(result))
-    netcdf = bytes(result.to_dataset().to_netcdf(engine="h5netcdf")) if task.keep_result else None
+    netcdf = None
+    if task.keep_result:
+        # through a file: in-memory NetCDF asks for a Dask lock on the buffer inside a worker
+        with tempfile.TemporaryDirectory(prefix="microhands-") as folder:
+            netcdf = result.save(Path(folder) / "result.nc").read_bytes()
     return TaskOutcome(
         key=task.key,
         point=task.point,

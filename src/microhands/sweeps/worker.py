@@ -1,7 +1,8 @@
 """Dask worker set-up: a numba cache of its own, and the kernels compiled before the first task.
 
-Several processes writing one numba cache at once can corrupt it (numba issue 4807), so every
-worker gets its own cache directory, ``<cache root>/<worker name>``: the root is
+Several processes writing one numba cache at once can corrupt it (numba bug #4807,
+https://github.com/numba/numba/issues/4807), so every worker gets its own cache directory,
+``<cache root>/worker-<worker name>``: the root is
 ``$MICROHANDS_NUMBA_CACHE`` or ``~/.cache/microhands/numba``, and a LocalCluster's workers are
 named 0, 1, …, so each finds its own cache again on the next sweep. The plug-in then runs the
 sweep's first scenario for a few frames, which compiles (or loads from that cache) every kernel
