@@ -306,7 +306,7 @@ def test_reproduce_over_seeds_reports_pass_rates(tmp_path: Path) -> None:
 @pytest.mark.parametrize(
     ("op", "limit", "worst"),
     [("≤", 17.0, 9.0), ("<", 0.05, 9.0), ("≥", 8.15, 1.0), (">", 0.5, 1.0), ("=", 0.0, 9.0),
-     ("±", 4.0, 1.0)],
+     ("±", 6.0, 1.0)],
 )  # fmt: skip
 def test_worst_value_is_the_far_side_of_the_pass_condition(op: str, limit: float, worst: float):
     from microhands.experiments.measures import worst_value
