@@ -313,3 +313,74 @@ def test_worst_value_is_the_far_side_of_the_pass_condition(op: str, limit: float
 
     assert worst_value(np.array([3.0, 1.0, 9.0, 5.0]), op, limit) == worst
     assert math.isnan(worst_value(np.array([3.0, np.nan]), op, limit))
+
+
+def _synthetic(plan) -> dict[str, dict]:
+    """Records with made-up claims for every task (for figures and tables, no simulation)."""
+    records = {}
+    for i, task in enumerate(sweep_tasks(plan)):
+        claims = [{"name": "a", "measured": float(i), "threshold": "≤ 3", "passed": i <= 3,
+                   "unit": "", "op": "≤", "limit": 3.0}]  # fmt: skip
+        records[task.key] = {"key": task.key, "point": task.point, "seed_index": task.seed_index,
+                             "status": "done", "measures": {"success": float(i % 2)},
+                             "claims": claims, "wall_time_s": 0.1, "error": ""}  # fmt: skip
+    return records
+
+
+@pytest.mark.parametrize(
+    ("vary", "figures"),
+    [
+        ("", ["pass_rates.png"]),
+        ("vary: {controller.k_q: [1.0e-4, 2.0e-4, 4.0e-4]}\n", ["pass_rates.png", "measures.png"]),
+        ("vary: {controller.k_q: [1.0e-4, 2.0e-4], rig.trap.power_W: [0.05, 0.1, 0.2]}\n",
+         ["heatmap.png"]),
+    ],
+)  # fmt: skip
+def test_figures_suit_the_number_of_varied_parameters(tmp_path: Path, vary: str, figures) -> None:
+    from microhands.figures.sweeps import sweep_figures
+
+    plan = plan_sweep(f"base: exp1\n{vary}seeds: 2\nmeasures: [claims, success]\n", source="f")
+    dataset = assemble(plan, sweep_tasks(plan), _synthetic(plan))
+    written = sweep_figures(dataset, tmp_path)
+    assert [p.name for p in written] == figures
+    assert all(p.stat().st_size > 5000 for p in written)  # a drawn PNG, not an empty canvas
+
+
+def test_an_existing_cluster_by_its_scheduler_address(tmp_path: Path) -> None:
+    import logging
+
+    from distributed import LocalCluster
+
+    sweep = tmp_path / "s.yaml"
+    sweep.write_text(
+        "base: exp1\nvary: {timing.duration_s: [0.5]}\nseeds: 2\nmeasures: [escapes]\n"
+    )
+    with LocalCluster(n_workers=1, threads_per_worker=1, dashboard_address=None,
+                      silence_logs=logging.CRITICAL) as cluster:  # fmt: skip
+        result = CliRunner().invoke(
+            app,
+            [
+                "sweep",
+                str(sweep),
+                "--out",
+                str(tmp_path / "o"),
+                "--scheduler",
+                cluster.scheduler_address,
+            ],
+        )
+    assert result.exit_code == 0, result.output
+    assert "2 runs: 2 run now, 0 done before, 0 failed" in result.output
+
+
+def test_an_unreachable_scheduler_is_one_line(tmp_path: Path, monkeypatch) -> None:
+    from microhands.sweeps import engine
+
+    monkeypatch.setattr(engine, "SCHEDULER_TIMEOUT_S", 2)
+    sweep = tmp_path / "s.yaml"
+    sweep.write_text("base: exp1\nvary: {timing.duration_s: [0.5]}\n")
+    result = CliRunner().invoke(
+        app, ["sweep", str(sweep), "--out", str(tmp_path / "o"), "--scheduler", "tcp://127.0.0.1:9"]
+    )
+    assert result.exit_code == 1
+    lines = result.output.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("error: cannot run on Dask:")

@@ -36,6 +36,12 @@ def _axis(dataset: xr.Dataset, name: str) -> tuple[np.ndarray, list[str] | None]
     return np.arange(len(values), dtype=float), [str(v) for v in values]
 
 
+def _log_if_spread(ax: plt.Axes, x: np.ndarray, labels: list[str] | None) -> None:
+    """A logarithmic axis for positive values spread over a decade or more (gains, powers)."""
+    if labels is None and len(x) > 1 and x.min() > 0 and x.max() / x.min() >= 10:
+        ax.set_xscale("log")
+
+
 def _save(figure: plt.Figure, path: Path) -> Path:
     figure.tight_layout()
     figure.savefig(path, dpi=120)
@@ -69,7 +75,7 @@ def _pass_rate_bars(dataset: xr.Dataset, path: Path) -> Path:
     ax.invert_yaxis()
     ax.set_xlim(0, 100)
     ax.set_xlabel(f"pass rate over {dataset.sizes['seed']} seeds (%)")
-    ax.legend(loc="lower right")
+    ax.set_title(f"{dataset.attrs.get('base', '')}, {dataset.attrs.get('plant', '')} plant")
     return _save(figure, path)
 
 
@@ -77,8 +83,12 @@ def _pass_rate_lines(dataset: xr.Dataset, parameter: str, path: Path) -> Path:
     x, labels = _axis(dataset, parameter)
     rate = dataset["claim_passed"].mean("seed", skipna=True)
     figure, ax = plt.subplots(figsize=(7.5, 4.5))
+    styles = ("-", "--", ":", "-.")
+    markers = ("o", "s", "^", "v", "D", "P", "X")
     for j, name in enumerate(dataset["claim"].values):
-        ax.plot(x, 100 * rate.isel(claim=j).values, marker="o", label=str(name))
+        ax.plot(x, 100 * rate.isel(claim=j).values, linestyle=styles[j % len(styles)],
+                marker=markers[j % len(markers)], label=str(name))  # fmt: skip
+    _log_if_spread(ax, x, labels)
     ax.set_xlabel(parameter)
     if labels:
         ax.set_xticks(x, labels)
@@ -102,6 +112,7 @@ def _measure_lines(dataset: xr.Dataset, parameter: str, path: Path) -> Path:
         ax.legend(fontsize="small")
         if labels:
             ax.set_xticks(x, labels)
+        _log_if_spread(ax, x, labels)
     axes[-1, 0].set_xlabel(parameter)
     return _save(figure, path)
 
@@ -127,7 +138,9 @@ def _heatmap(dataset: xr.Dataset, parameters: list[str], path: Path) -> Path:
     ax.set_xlabel(first)
     ax.set_ylabel(second)
     figure.colorbar(image, ax=ax, label=title)
+    middle = np.nanmean([np.nanmin(grid), np.nanmax(grid)]) if np.isfinite(grid).any() else 0.0
     for (i, j), value in np.ndenumerate(grid):
         if np.isfinite(value):
-            ax.text(j, i, f"{value:.3g}", ha="center", va="center", color="w", fontsize=8)
+            colour = "k" if value > middle else "w"  # readable on viridis' light and dark ends
+            ax.text(j, i, f"{value:.3g}", ha="center", va="center", color=colour, fontsize=8)
     return _save(figure, path)
