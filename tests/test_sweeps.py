@@ -384,3 +384,13 @@ def test_an_unreachable_scheduler_is_one_line(tmp_path: Path, monkeypatch) -> No
     assert result.exit_code == 1
     lines = result.output.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("error: cannot run on Dask:")
+
+
+@pytest.mark.skipif(not Path("/proc/sys").is_dir(), reason="needs /proc")
+def test_an_output_folder_that_cannot_be_made_is_refused_before_any_work(tmp_path: Path) -> None:
+    sweep = tmp_path / "s.yaml"
+    sweep.write_text("base: exp1\n")
+    result = CliRunner().invoke(app, ["sweep", str(sweep), "--out", "/proc/sys/microhands-sweep"])
+    assert result.exit_code == 2
+    assert result.output.strip().startswith("error: --out /proc/sys/microhands-sweep: cannot write")
+    assert len(result.output.strip().splitlines()) == 1

@@ -238,7 +238,7 @@ def reproduce(
     kind: Plant = "rigid" if plant == "rigid" else "contact"
     if seeds is not None:
         _check_engine_options(seeds, workers)
-        out.mkdir(exist_ok=True)
+        _writable_folder(out)
         _reproduce_over_seeds(names, kind, seeds, out, workers, scheduler)
         return
     out.mkdir(exist_ok=True)
@@ -273,6 +273,18 @@ def reproduce(
     total = sum(len(o.claims) for o in outcomes)
     passed = sum(c.passed for o in outcomes for c in o.claims)
     typer.echo(f"{passed} of {total} claims pass; wrote {report_file} and {summary_file}")
+
+
+def _writable_folder(out: Path) -> None:
+    """Make ``out`` (if missing) and check that files can be written in it, before any work."""
+    import tempfile
+
+    try:
+        out.mkdir(exist_ok=True)
+        with tempfile.TemporaryFile(dir=out):
+            pass
+    except OSError as error:
+        _fail(f"--out {out}: cannot write there ({error.strerror})")
 
 
 def _check_engine_options(seeds: int | None, workers: int | None) -> None:
@@ -343,7 +355,7 @@ def sweep(
         _fail(f"--out {out}: exists and is not a folder")
     if not out.exists() and not out.parent.is_dir():
         _fail(f"--out {out}: parent folder {out.parent} does not exist")
-    out.mkdir(exist_ok=True)
+    _writable_folder(out)
     try:
         outcome = execute_sweep(plan, out, workers=workers, scheduler=scheduler)
     except (OSError, TimeoutError) as error:
