@@ -85,3 +85,33 @@ def test_result_files_and_report(contact_runs) -> None:
 def test_lyapunov_never_increases_in_the_rigid_plant(rigid_runs, name) -> None:
     claim = _claims(rigid_runs[name])["V non-increasing"]
     assert claim.passed, claim
+
+
+@pytest.mark.parametrize("name", ["exp1", "exp2"])
+def test_the_theorem_covers_the_rigid_runs(rigid_runs, name) -> None:
+    claim = _claims(rigid_runs[name])["steps the theorem covers"]
+    assert claim.passed and claim.measured >= 0.9, claim
+
+
+def test_exp3_in_the_rigid_plant_is_not_a_test_of_the_theorem(rigid_runs) -> None:
+    """Why exp3 is reported as not applicable there: the theorem covers few of its steps."""
+    claims = _claims(rigid_runs["exp3"])
+    coverage = claims["steps the theorem covers"]
+    assert not coverage.passed and coverage.measured < 0.1
+    assert sum(not c.passed for c in claims.values()) >= 4
+
+
+def test_reproduce_reports_exp3_rigid_as_not_applicable(tmp_path) -> None:
+    from typer.testing import CliRunner
+
+    from microhands.cli import app
+
+    result = CliRunner().invoke(
+        app, ["reproduce", "exp3", "--plant", "rigid", "--out", str(tmp_path)]
+    )
+    assert result.exit_code == 0, result.output
+    assert "exp3: not applicable in the rigid plant" in result.output
+    assert "## Not applicable" in (tmp_path / "report.md").read_text()
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert summary["experiments"] == [] and "exp3" in summary["not_applicable"]
+    assert not list(tmp_path.glob("*.nc"))  # nothing was run

@@ -156,8 +156,9 @@ def test_run_experiment_writes_everything_and_the_report(
     assert set(rigid.files) == {"result", "region_errors", "stage", "snapshots", "lyapunov",
                                 "animation"}  # fmt: skip
     assert rigid.stem == "exp1_rigid" and (out / "exp1_rigid_animation.gif").is_file()
-    v_claim = rigid.claims[-1]
+    v_claim, coverage = rigid.claims[-2:]
     assert v_claim.name == "V non-increasing" and v_claim.passed  # noise-free rigid plant
+    assert coverage.name == "steps the theorem covers" and coverage.measured == 1.0
     assert "V non-increasing" not in [c.name for c in contact.claims]
 
     report, summary = write_report([contact, rigid], out)

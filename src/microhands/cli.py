@@ -236,10 +236,15 @@ def reproduce(
 
     names = _reproduce_targets(experiment, out, plant)
     kind: Plant = "rigid" if plant == "rigid" else "contact"
+    skipped = _not_applicable(names, kind)
+    for name, why in skipped.items():
+        typer.echo(f"{name}: not applicable in the {kind} plant: {why}")
+    names = [name for name in names if name not in skipped]
     if seeds is not None:
         _check_engine_options(seeds, workers)
         _writable_folder(out)
-        _reproduce_over_seeds(names, kind, seeds, out, workers, scheduler)
+        if names:
+            _reproduce_over_seeds(names, kind, seeds, out, workers, scheduler)
         return
     out.mkdir(exist_ok=True)
     outcomes = []
@@ -264,7 +269,7 @@ def reproduce(
             done = f"{name}: done, {passed}/{len(outcome.claims)} claims pass"
             bar.update(task, completed=1.0, description=done)
             outcomes.append(outcome)
-    report_file, summary_file = write_report(outcomes, out)
+    report_file, summary_file = write_report(outcomes, out, skipped)
     for outcome in outcomes:
         typer.echo(f"{outcome.stem} ({outcome.wall_time_s:.1f} s)")
         for c in outcome.claims:
@@ -273,6 +278,17 @@ def reproduce(
     total = sum(len(o.claims) for o in outcomes)
     passed = sum(c.passed for o in outcomes for c in o.claims)
     typer.echo(f"{passed} of {total} claims pass; wrote {report_file} and {summary_file}")
+
+
+def _not_applicable(names: list[str], plant: str) -> dict[str, str]:
+    """Experiments of ``names`` that cannot run in ``plant``, with the reason."""
+    from microhands.experiments import EXPERIMENTS
+
+    if plant != "rigid":
+        return {}
+    return {
+        n: EXPERIMENTS[n].rigid_not_applicable for n in names if EXPERIMENTS[n].rigid_not_applicable
+    }
 
 
 def _writable_folder(out: Path) -> None:

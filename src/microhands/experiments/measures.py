@@ -63,6 +63,9 @@ RELEASE_DISTANCE_UM = 3.0
 """How much farther from its object (µm) a released fingertip must end than it started."""
 LYAPUNOV_TOLERANCE = 1e-6
 """Largest increase of V per frame, relative to V(0), in the rigid-grasp plant."""
+THEOREM_COVERAGE = 0.9
+"""Smallest fraction of a run's steps the stability theorem must cover (not saturated, not
+guarded, not at a phase start) for "V non-increasing" to be a test of the theorem at all."""
 
 
 @dataclass(frozen=True, kw_only=True, slots=True)

@@ -64,6 +64,9 @@ class Experiment:
     phase_starts_s
         Times at which task phases start, excluded from the V check besides changes of
         ``phase*`` telemetry.
+    rigid_not_applicable
+        Why the experiment cannot run in the rigid-grasp plant (empty: it can). ``microhands
+        reproduce --plant rigid`` then reports it as not applicable instead of running it.
     """
 
     name: str
@@ -85,6 +88,7 @@ class Experiment:
     stage_start_um: tuple[float, float] | None = None
     stage_goal_um: tuple[float, float] | None = None
     phase_starts_s: tuple[float, ...] = ()
+    rigid_not_applicable: str = ""
 
     def __post_init__(self) -> None:
         if not self.resource:
@@ -283,6 +287,16 @@ def lyapunov_claim(result: SimulationResult, experiment: Experiment) -> Claim:
                       "guarded and phase-start steps excluded")  # fmt: skip
 
 
+def theorem_coverage_claim(result: SimulationResult, experiment: Experiment) -> Claim:
+    """The fraction of steps the theorem covers: the V claim means something only above
+    :data:`~microhands.experiments.measures.THEOREM_COVERAGE`."""
+    covered = m.theorem_frames(result, experiment.phase_starts_s)
+    fraction = float(covered.mean()) if len(covered) else float("nan")
+    return check("steps the theorem covers", "V̇ ≤ 0 (57) where the law is realised", fraction,
+                 "≥", m.THEOREM_COVERAGE, "", note=f"{int(covered.sum())} of {len(covered)} steps; "
+                 "saturated, guarded and phase-start steps are not covered")  # fmt: skip
+
+
 # --- registry --------------------------------------------------------------------------------
 
 EXPERIMENTS: dict[str, Experiment] = {
@@ -319,6 +333,9 @@ EXPERIMENTS: dict[str, Experiment] = {
         touch_by_s=12.0,
         stage_start_um=(7.4, 40.2),
         stage_goal_um=(21.7, 19.9),
+        rigid_not_applicable="the rigid-grasp plant holds every fingertip of a hand rigidly on its "
+        "object, so released fingertips cannot leave it and the blocked objects cannot touch: run "
+        "there, 4 of its claims fail and the theorem covers 410 of its 5249 steps (7.8 %)",
     ),
 }
 """The paper's experiments by name. ``commanded_angles_deg``, ``released_fingertips`` and

@@ -5,14 +5,19 @@ from __future__ import annotations
 import json
 import platform
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
 from typing import Literal
 
 from microhands.experiments.measures import Claim, region_shapes_over_time
-from microhands.experiments.registry import Experiment, get_experiment, lyapunov_claim
+from microhands.experiments.registry import (
+    Experiment,
+    get_experiment,
+    lyapunov_claim,
+    theorem_coverage_claim,
+)
 from microhands.interface import Command, Controller, Measurement, RigDescription
 from microhands.scenario import MeasurementSection, Scenario, parse_scenario
 from microhands.storage.result import SimulationResult
@@ -61,10 +66,12 @@ class ExperimentOutcome:
 
 
 def measure(result: SimulationResult, experiment: Experiment) -> list[Claim]:
-    """All claims of ``experiment`` on ``result``; for a rigid-plant result also V's."""
+    """All claims of ``experiment`` on ``result``; for a rigid-plant result also V's and the
+    fraction of steps the theorem covers."""
     claims = experiment.claims(result, experiment)
     if result.attrs.get("plant") == "rigid" and "lyapunov" in result.telemetry:
         claims.append(lyapunov_claim(result, experiment))
+        claims.append(theorem_coverage_claim(result, experiment))
     return claims
 
 
@@ -254,12 +261,17 @@ def _experiment_section(outcome: ExperimentOutcome, out: Path) -> list[str]:
     return [*lines, "", *_figure_links(outcome, out), ""]
 
 
-def write_report(outcomes: Sequence[ExperimentOutcome], out_dir: str | Path) -> tuple[Path, Path]:
+def write_report(
+    outcomes: Sequence[ExperimentOutcome],
+    out_dir: str | Path,
+    not_applicable: Mapping[str, str] | None = None,
+) -> tuple[Path, Path]:
     """Write ``report.md`` and ``summary.json`` for the given outcomes into ``out_dir``.
 
     ``report.md`` has, per experiment, the paper's outcome, a table claim | paper | measured |
     threshold | result, the figures (relative links), the wall time and the command;
-    ``summary.json`` the same values plus the package versions.
+    ``summary.json`` the same values plus the package versions. ``not_applicable``: experiment
+    → why it was not run (listed as such, never as passed).
 
     Returns
     -------
@@ -279,6 +291,11 @@ def write_report(outcomes: Sequence[ExperimentOutcome], out_dir: str | Path) -> 
     ]
     for outcome in outcomes:
         lines += _experiment_section(outcome, out)
+    skipped = dict(not_applicable or {})
+    if skipped:
+        lines += ["## Not applicable", ""]
+        lines += [f"- **{name}**: not run: {why}." for name, why in skipped.items()]
+        lines.append("")
     report = out / "report.md"
     report.write_text("\n".join(lines), encoding="utf-8")
     summary = {
@@ -302,6 +319,7 @@ def write_report(outcomes: Sequence[ExperimentOutcome], out_dir: str | Path) -> 
             }
             for o in outcomes
         ],
+        "not_applicable": skipped,
     }
     path = out / "summary.json"
     path.write_text(
