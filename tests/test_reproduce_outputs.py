@@ -171,7 +171,8 @@ def test_run_experiment_writes_everything_and_the_report(
             assert f"({path.name})" in text  # linked by relative path
     assert "**FAIL**" in text  # the stand-in does not reach the region in 1 s
     data = json.loads(summary.read_text())
-    assert set(data) == {"generated", "versions", "experiments"}
+    assert set(data) == {"generated", "versions", "experiments", "not_applicable"}
+    assert data["not_applicable"] == {}
     assert {"microhands", "numpy", "python"} <= set(data["versions"])
     first = data["experiments"][0]
     assert {"name", "stem", "plant", "seed", "wall_time_s", "command", "passed", "claims_passed",
