@@ -157,7 +157,7 @@ def test_dataset_pass_rates_medians_and_worst(tmp_path: Path) -> None:
     from microhands.sweeps.results import claim_table
 
     rows = claim_table(ds, {"controller.k_q": 0})
-    assert "| gap | ≥ 8 µm | 2/3 (67%) | 8.5 µm | 7 µm |" in rows
+    assert "| gap | ≥ 8 µm | 2/3 (67%) | 8.5 µm | 7 µm | **no** |" in rows
     rows = claim_table(ds, {"controller.k_q": 1})
     assert "no value in a run" in rows[-1]
 
@@ -301,6 +301,12 @@ def test_reproduce_over_seeds_reports_pass_rates(tmp_path: Path) -> None:
     assert "/2 (" in report
     with xr.open_dataset(tmp_path / "exp1_seeds" / "sweep.nc") as ds:
         assert ds.sizes["seed"] == 2 and set(ds["status"].values.ravel()) == {"done"}
+        rates = ds["claim_passed"].mean("seed").values
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    (entry,) = summary["experiments"]
+    assert entry["stem"] == "exp1" and entry["runs"] == 2
+    assert [c["pass_rate"] for c in entry["claims"]] == rates.tolist()
+    assert all(c["met"] == (c["pass_rate"] >= 0.95) for c in entry["claims"])
 
 
 @pytest.mark.parametrize(
@@ -394,3 +400,20 @@ def test_an_output_folder_that_cannot_be_made_is_refused_before_any_work(tmp_pat
     assert result.exit_code == 2
     assert result.output.strip().startswith("error: --out /proc/sys/microhands-sweep: cannot write")
     assert len(result.output.strip().splitlines()) == 1
+
+
+@pytest.mark.parametrize(("failures", "met"), [(0, True), (1, True), (2, False)])
+def test_a_claim_is_met_when_it_passes_in_95_percent_of_seeds(failures: int, met: bool) -> None:
+    from microhands.sweeps.results import claim_statistics
+
+    plan = plan_sweep("base: exp1\nseeds: 20\n", source="m")
+    tasks = sweep_tasks(plan)
+    records = {t.key: {"key": t.key, "point": 0, "seed_index": t.seed_index, "status": "done",
+                       "measures": {}, "wall_time_s": 1.0, "error": "",
+                       "claims": [{"name": "c", "measured": float(t.seed_index), "threshold": "",
+                                   "passed": t.seed_index >= failures, "unit": "", "op": "≥",
+                                   "limit": float(failures)}]}
+               for t in tasks}  # fmt: skip
+    (stats,) = claim_statistics(assemble(plan, tasks, records), {})
+    assert (stats["passed"], stats["runs"], stats["met"]) == (20 - failures, 20, met)
+    assert stats["worst"] == 0.0 and stats["median"] == 9.5

@@ -336,7 +336,7 @@ def _reproduce_over_seeds(
         rates = dataset["claim_passed"].mean("seed").values
         for name, rate in zip(dataset["claim"].values, rates, strict=True):
             typer.echo(f"  {rate:6.0%}  {name}")
-    typer.echo(f"wrote {report.report} ({report.wall_time_s:.1f} s)")
+    typer.echo(f"wrote {report.report} and {report.summary} ({report.wall_time_s:.1f} s)")
 
 
 @app.command()

@@ -63,6 +63,10 @@ RELEASE_DISTANCE_UM = 3.0
 """How much farther from its object (µm) a released fingertip must end than it started."""
 LYAPUNOV_TOLERANCE = 1e-6
 """Largest increase of V per frame, relative to V(0), in the rigid-grasp plant."""
+CLAIM_PASS_RATE = 0.95
+"""Over several seeds, a claim is met when it passes in at least this fraction of them: with
+Brownian motion a claim holds when it holds across seeds, and 95 % leaves room for one seed in
+twenty without letting a claim that fails often count as met."""
 THEOREM_COVERAGE = 0.9
 """Smallest fraction of a run's steps the stability theorem must cover (not saturated, not
 guarded, not at a phase start) for "V non-increasing" to be a test of the theorem at all."""

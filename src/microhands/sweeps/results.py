@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 import xarray as xr
 
-from microhands.experiments.measures import worst_value
+from microhands.experiments.measures import CLAIM_PASS_RATE, worst_value
 from microhands.storage.atomic import write_atomically
 from microhands.sweeps.measures import UNITS
 from microhands.sweeps.spec import SweepPlan
@@ -139,24 +139,49 @@ def _format(value: float, unit: str = "") -> str:
     return f"{value:.4g} {unit}".strip()
 
 
-def claim_table(dataset: xr.Dataset, where: dict[str, int]) -> list[str]:
-    """Markdown rows: claim | threshold | pass rate | median | worst, at one grid point."""
-    lines = ["| claim | threshold | pass rate | median | worst |", "|---|---|---|---|---|"]
+def claim_statistics(dataset: xr.Dataset, where: dict[str, int]) -> list[dict[str, Any]]:
+    """Per claim at one grid point: runs, passes, pass rate, median, worst, and whether it is
+    met (passes in at least :data:`~microhands.experiments.measures.CLAIM_PASS_RATE` of the
+    seeds, every seed run)."""
     passed = dataset["claim_passed"].isel(where)
     value = dataset["claim_value"].isel(where)
+    n_seeds = dataset.sizes["seed"]
+    found = []
     for j, name in enumerate(dataset["claim"].values):
         runs = passed.isel(claim=j).values
         ran = runs[~np.isnan(runs)]
-        rate = f"{int(ran.sum())}/{len(ran)} ({ran.mean():.0%})" if len(ran) else "—"
         values = value.isel(claim=j).values[~np.isnan(runs)]
-        unit = str(dataset["claim_unit"].values[j])
-        median = _format(float(np.nanmedian(values)), unit) if np.isfinite(values).any() else "—"
         op, limit = str(dataset["claim_op"].values[j]), float(dataset["claim_limit"].values[j])
-        worst = _format(worst_value(values, op, limit), unit) if len(values) else "—"
-        if len(values) and np.isnan(values).any():
-            worst = "no value in a run"
-        threshold = str(dataset["claim_threshold"].values[j])
-        lines.append(f"| {name} | {threshold} | {rate} | {median} | {worst} |".replace("||", "|"))
+        rate = float(ran.mean()) if len(ran) else math.nan
+        finite = values[np.isfinite(values)]
+        found.append({
+            "name": str(name),
+            "threshold": str(dataset["claim_threshold"].values[j]),
+            "unit": str(dataset["claim_unit"].values[j]),
+            "runs": len(ran),
+            "passed": int(ran.sum()),
+            "pass_rate": rate,
+            "median": float(np.median(finite)) if len(finite) else math.nan,
+            "worst": worst_value(values, op, limit) if len(values) else math.nan,
+            "worst_has_no_value": bool(len(values) and np.isnan(values).any()),
+            "met": bool(len(ran) == n_seeds and rate >= CLAIM_PASS_RATE),
+        })  # fmt: skip
+    return found
+
+
+def claim_table(dataset: xr.Dataset, where: dict[str, int]) -> list[str]:
+    """Markdown rows: claim | threshold | pass rate | median | worst | met, at one grid point."""
+    lines = [
+        f"| claim | threshold | pass rate | median | worst | met (≥ {CLAIM_PASS_RATE:.0%}) |",
+        "|---|---|---|---|---|---|",
+    ]
+    for s in claim_statistics(dataset, where):
+        rate = f"{s['passed']}/{s['runs']} ({s['pass_rate']:.0%})" if s["runs"] else "—"
+        median = _format(s["median"], s["unit"]) if math.isfinite(s["median"]) else "—"
+        worst = "no value in a run" if s["worst_has_no_value"] else _format(s["worst"], s["unit"])
+        met = "yes" if s["met"] else "**no**"
+        cells = (s["name"], s["threshold"], rate, median, worst, met)
+        lines.append("| " + " | ".join(c.replace("|", "\\|") for c in cells) + " |")
     return lines
 
 

@@ -9,16 +9,19 @@ them.
 
 from __future__ import annotations
 
+import json
+import math
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
+from microhands.experiments.measures import CLAIM_PASS_RATE
 from microhands.experiments.registry import get_experiment
 from microhands.storage.atomic import write_atomically
 from microhands.sweeps.engine import open_client
 from microhands.sweeps.pipeline import SweepOutcome, execute_sweep
-from microhands.sweeps.results import claim_table
+from microhands.sweeps.results import claim_statistics, claim_table
 from microhands.sweeps.spec import SweepPlan, plan_sweep
 
 
@@ -28,6 +31,7 @@ class SeedsReport:
 
     outcomes: dict[str, SweepOutcome]
     report: Path
+    summary: Path
     wall_time_s: float
 
 
@@ -69,6 +73,13 @@ def reproduce_over_seeds(
         "data are in `<stem>_seeds/sweep.nc`.",
         "",
     ]
+    summary: dict[str, object] = {
+        "generated": time.strftime("%Y-%m-%d %H:%M:%S %Z"),
+        "seeds": seeds,
+        "plant": plant,
+        "met_at_pass_rate": CLAIM_PASS_RATE,
+        "experiments": [],
+    }
     for stem, outcome in outcomes.items():
         dataset = outcome.dataset
         experiment = get_experiment(stem.split("_")[0])
@@ -83,8 +94,25 @@ def reproduce_over_seeds(
             f"{every} of them. Details: [`{stem}_seeds/report.md`]({stem}_seeds/report.md).",
             "",
         ]
-        if "claim" in dataset.dims:
-            lines += [*claim_table(dataset, {}), ""]
+        stats = claim_statistics(dataset, {}) if "claim" in dataset.dims else []
+        if stats:
+            met = sum(s["met"] for s in stats)
+            lines += [f"{met} of {len(stats)} claims met (pass in ≥ {CLAIM_PASS_RATE:.0%} of the "
+                      "seeds).", "", *claim_table(dataset, {}), ""]  # fmt: skip
+        summary["experiments"].append({  # type: ignore[attr-defined]
+            "stem": stem, "runs": int(status.size), "done": int((status == "done").sum()),
+            "every_claim_passed": every, "claims": [_json_ready(s) for s in stats],
+        })  # fmt: skip
     text = "\n".join(lines) + "\n"
     report = write_atomically(out / "report.md", lambda t: Path(t).write_text(text, "utf-8"))
-    return SeedsReport(outcomes=outcomes, report=report, wall_time_s=wall)
+    body = json.dumps(summary, indent=2, ensure_ascii=False, allow_nan=False) + "\n"
+    summary_path = write_atomically(
+        out / "summary.json", lambda t: Path(t).write_text(body, "utf-8")
+    )
+    return SeedsReport(outcomes=outcomes, report=report, summary=summary_path, wall_time_s=wall)
+
+
+def _json_ready(stats: dict[str, object]) -> dict[str, object]:
+    """Non-finite numbers as strings (``"nan"``), so the JSON is strict."""
+    return {k: (str(v) if isinstance(v, float) and not math.isfinite(v) else v)
+            for k, v in stats.items()}  # fmt: skip
