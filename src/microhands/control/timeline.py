@@ -34,7 +34,7 @@ from microhands.control.region_scaling import Scaling
 from microhands.control.regions import DynamicRegion
 from microhands.control.stage_control import StageTrajectory
 from microhands.interface import Command, Measurement, RigDescription
-from microhands.physics.geometry import pair_depths
+from microhands.physics.surface_distance import surface_gap
 
 FloatArray = NDArray[np.float64]
 
@@ -80,19 +80,18 @@ class AtTime:
 def object_gap_um(
     measurement: Measurement, semi_axes_um: FloatArray, first: int, second: int
 ) -> float:
-    """Surface gap between two measured objects (µm, < 0: overlap).
+    """True surface gap between two measured objects (µm, < 0: overlap).
 
-    The negative of :func:`microhands.physics.geometry.pair_depths` of the two ellipses (circles) at
-    the measured centres and angles: exact for circles, measured along the centre line (an upper
-    bound of the closest distance) for ellipses.
+    The shortest distance between the two outlines (ellipses or circles) at the measured centres
+    and angles (:func:`microhands.physics.surface_distance.surface_gap`).
     """
-    depth = pair_depths(
-        np.ascontiguousarray(measurement.object_position_um, dtype=float),
-        np.ascontiguousarray(measurement.object_angle_rad, dtype=float),
-        np.ascontiguousarray(semi_axes_um, dtype=float),
-        np.array([[first, second]], dtype=np.int64),
-    )
-    return float(-depth[0])
+    x = np.asarray(measurement.object_position_um, dtype=float)
+    angle = np.asarray(measurement.object_angle_rad, dtype=float)
+    axes = np.asarray(semi_axes_um, dtype=float)
+    return float(surface_gap(
+        np.ascontiguousarray(x[first]), axes[first, 0], axes[first, 1], float(angle[first]),
+        np.ascontiguousarray(x[second]), axes[second, 0], axes[second, 1], float(angle[second]),
+    ))  # fmt: skip
 
 
 @dataclass(frozen=True, slots=True)

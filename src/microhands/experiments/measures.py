@@ -5,8 +5,9 @@ Everything here reads a :class:`~microhands.storage.result.SimulationResult` alo
 * an object is *inside its region* at a frame when it lies at most :data:`INSIDE_TOLERANCE_UM`
   outside it (:func:`region_excess_um`, from the region shapes of the result's scenario), or,
   when the shapes are unknown, when its hand's region error ‖Δξ_k‖ is exactly 0;
-* the *surface gap* of two objects is ``|x_a − x_b| − a_a − a_b`` (circles; a: largest
-  semi-axis); they *touch* when it is ≤ :data:`TOUCH_GAP_UM`;
+* the *surface gap* of two bodies is the shortest distance between their outlines (circles and
+  ellipses at their recorded positions and angles, :mod:`microhands.physics.surface_distance`;
+  negative: overlap); two objects *touch* when it is ≤ :data:`TOUCH_GAP_UM`;
 * an object is *grasped* while its offset from its hand's fingertip centroid, turned back by the
   hand's measured angle, stays within :data:`GRASP_DRIFT_UM` of the offset at t = 0 (for a
   centred cage, the distance between object centre and fingertip centroid);
@@ -30,6 +31,7 @@ import yaml
 from numpy.typing import NDArray
 
 from microhands.control.region_shapes import Region
+from microhands.physics.surface_distance import surface_gaps
 from microhands.storage.result import SimulationResult
 
 FloatArray = NDArray[np.float64]
@@ -194,9 +196,18 @@ def object_radius_um(result: SimulationResult) -> FloatArray:
 
 
 def surface_gap_um(result: SimulationResult, a: int, b: int) -> FloatArray:
-    """Surface gap ``|x_a − x_b| − a_a − a_b`` of two objects per frame (circles), (T,)."""
-    x, radius = result["x"], object_radius_um(result)
-    return np.linalg.norm(x[:, a] - x[:, b], axis=1) - radius[a] - radius[b]
+    """True surface gap of objects a and b per frame (µm, < 0: overlap), (T,).
+
+    The shortest distance between their outlines at their recorded positions and angles
+    (:func:`microhands.physics.surface_distance.surface_gaps`): exact for circles and ellipses.
+    """
+    x, theta, axes = result["x"], result["theta"], result.object_semi_axes_um
+    n = len(result.time)
+    return surface_gaps(
+        np.ascontiguousarray(x[:, a]), np.ascontiguousarray(theta[:, a]),
+        np.repeat(axes[a][None], n, axis=0), np.ascontiguousarray(x[:, b]),
+        np.ascontiguousarray(theta[:, b]), np.repeat(axes[b][None], n, axis=0),
+    )  # fmt: skip
 
 
 def inter_hand_distance_um(result: SimulationResult) -> FloatArray:
@@ -393,8 +404,19 @@ def cage_gap_um(result: SimulationResult, released: Sequence[int]) -> float:
     grasping = (result.fingertip_hand >= 0) & ~np.isin(
         np.arange(len(result.fingertip_hand)), list(released)
     )
-    y = result["y"][:, grasping]
+    y = result["y"][:, grasping]  # (T, G, 2)
     bead = result.fingertip_radius_um[grasping]
-    gaps = np.linalg.norm(y[:, None] - result["x"][:, :, None], axis=-1) - bead
-    gaps -= object_radius_um(result)[None, :, None]
+    x, theta, axes = result["x"], result["theta"], result.object_semi_axes_um
+    n_t, n_g, n_o = y.shape[0], y.shape[1], x.shape[1]
+    if n_g == 0 or n_o == 0:
+        return float("nan")
+    shape = (n_t, n_o, n_g)
+    gaps = surface_gaps(
+        np.broadcast_to(y[:, None], (*shape, 2)).reshape(-1, 2).copy(),
+        np.zeros(n_t * n_o * n_g),
+        np.broadcast_to(bead[None, None, :, None], (*shape, 2)).reshape(-1, 2).copy(),
+        np.broadcast_to(x[:, :, None], (*shape, 2)).reshape(-1, 2).copy(),
+        np.broadcast_to(theta[:, :, None], shape).reshape(-1).copy(),
+        np.broadcast_to(axes[None, :, None], (*shape, 2)).reshape(-1, 2).copy(),
+    ).reshape(shape)
     return float(gaps.min(axis=2).max())
