@@ -59,6 +59,10 @@ CAGE_MARGIN_UM = 1.0
 """Largest surface gap (µm) between an object and its nearest grasping fingertip."""
 ANGLE_TOLERANCE_DEG = 2.0
 """Tolerance on a commanded hand rotation (degrees)."""
+OBJECT_ANGLE_TOLERANCE_DEG = 3.0
+"""Tolerance on the rotation of a grasped object, measured on the object's own angle θ
+(degrees): the hand's tolerance plus the play of a cage of frictionless beads around an ellipse;
+at 3° the tip of a 5 µm semi-axis moves 0.26 µm, about 4 camera pixels."""
 SELF_ROTATION_DEG = 0.5
 """Smallest hand rotation (degrees) that counts as 'the hands turned by themselves'."""
 RELEASE_DISTANCE_UM = 3.0
@@ -230,6 +234,12 @@ def hand_angle_deg(result: SimulationResult) -> FloatArray:
     if "hand_angle" not in result.telemetry:
         return np.zeros((len(result.time), len(result.hand_object)))
     return np.degrees(result["hand_angle"])
+
+
+def object_rotation_deg(result: SimulationResult) -> FloatArray:
+    """Rotation of each object since the start, from its own angle θ (degrees), (T, O)."""
+    theta = np.unwrap(result["theta"], axis=0)
+    return np.degrees(theta - theta[0])
 
 
 def grasp_drift_um(result: SimulationResult) -> FloatArray:

@@ -233,7 +233,22 @@ def experiment2_claims(result: SimulationResult, experiment: Experiment) -> list
         return [*claims, _not_set("hands rotate as commanded", "rotated", "commanded angles")]
     for hand, angle in experiment.commanded_angles_deg:
         claims.append(_angle_claim(result, hand, angle, f"hand {hand} rotates as commanded"))
+    for hand, angle in experiment.commanded_angles_deg:
+        claims.append(_object_angle_claim(result, hand, angle))
     return claims
+
+
+def _object_angle_claim(result: SimulationResult, hand: int, commanded: float) -> Claim:
+    """The object of ``hand`` turned by the hand's commanded rotation, on the object's own θ."""
+    obj = int(result.hand_object[hand])
+    final = float(m.object_rotation_deg(result)[-1, obj])
+    tolerance = m.OBJECT_ANGLE_TOLERANCE_DEG
+    return Claim(name=f"object {obj} rotated with its hand",
+                 paper_says="the grasped particles are rotated by rotating the micro-hands",
+                 measured=final, threshold=f"{commanded:g}° ± {tolerance:g}°",
+                 passed=bool(abs(final - commanded) <= tolerance), unit="°",
+                 note=f"object {obj}'s own angle θ at the end, from its start", op="±",
+                 limit=commanded)  # fmt: skip
 
 
 def experiment3_claims(result: SimulationResult, experiment: Experiment) -> list[Claim]:
