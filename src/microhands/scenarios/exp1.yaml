@@ -16,10 +16,11 @@
 # - r = 3.25 µm is read as the surface gap between beads of different hands (centre distance
 #   2a + r = 8.25 µm): centre distances below 5 µm are impossible for 5 µm beads, so the printed
 #   value could never act;
-# - L_k = 1.4e-9 I instead of the printed 1e-5 I: with positions in µm, 1 + phi estimates
-#   1/Omega = 0.012 s, and the printed gain moves it by ~0.5 per second under the initial region
-#   error, which wrecks the feedforward; 1e-5 (0.012)^2 = 1.4e-9 keeps the relative adaptation
-#   rate the printed value has for Omega = 1;
+# - L_k = 1.2e-7 I instead of the printed 1e-5 I: (36) adds (1/n) Gamma(x_r') phi to positions,
+#   so phi carries seconds (1 + phi estimates 1/Omega = 0.0118 s). Read the printed gains in
+#   time units where Omega = 1 (tau = 1/Omega): converting (37) to seconds multiplies L_k by
+#   tau, 1e-5 x 0.0118 = 1.2e-7. A sweep over 1.2e-9 .. 1e-5 (docs/experiments.md) shows the
+#   claims hold from 1.2e-9 to 1.2e-7 and break above (the printed 1e-5 flings the objects out);
 # - region strength lambda = 1e-4 and a hand-speed cap of 1 µm/s (docs/controller.md) give the
 #   paper's slow approach; collision strength 10 (stiff enough to hold the r gap within 0.1 µm); stage starts on its path, at z_d(0) with
 #   velocity zd'(0); its nominal estimate is the rig's M = 0.1, B = 1.
@@ -47,7 +48,7 @@ fingertips:
 controller:
   kind: paper
   k_q: 5.0e-4
-  L_k: [1.4e-9, 1.4e-9]
+  L_k: [1.2e-7, 1.2e-7]
   chi: 2
   collision_distance_um: 8.25
   collision_beta: 4

@@ -15,7 +15,7 @@
 #   together (with a softer press, 5.52 µm, they touched but parted again 46 % of the time). A circle (58) of radius 5R/6 = 8.75 µm leaves room for 17.5 µm and forces nothing;
 # - the particles start tilted by +-20 deg; the hands are commanded back to 0 (rotate_to at t=0);
 # - r = 2.5 µm is read as the surface gap between beads (centre distance 7.5 µm), as in exp1;
-# - L_k = 1.4e-9 I, lambda = 10 (the ellipse potential is normalised), hand-speed cap 1 µm/s,
+# - L_k = 1.2e-7 I, lambda = 10 (the ellipse potential is normalised), hand-speed cap 1 µm/s,
 #   collision strength 0.01, as in exp1 (docs/experiments.md).
 # Units: µm, s, pN.
 physics: {brownian: true}
@@ -37,7 +37,7 @@ fingertips:
 controller:
   kind: paper
   k_q: 5.0e-4
-  L_k: [1.4e-9, 1.4e-9]
+  L_k: [1.2e-7, 1.2e-7]
   chi: 2
   collision_distance_um: 7.5
   collision_strength: 0.01

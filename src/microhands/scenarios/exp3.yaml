@@ -13,7 +13,7 @@
 # the region is an ellipse (10) for the centres, semi-axes (3.6, 2) µm scaled by (59)/R, which
 # presses the discs together (it ends at 3 µm < 4 µm); after contact the merged hand holds the
 # pair's centre in a 0.5 µm circle; rotation: 30 deg (the paper gives no angle) from t = 14 s;
-# transport: regulation to zd from t = 17 s. L_k = 1.4e-9 I, lambda = 10, hand-speed cap
+# transport: regulation to zd from t = 17 s. L_k = 1.2e-7 I, lambda = 10, hand-speed cap
 # 1 µm/s, collision strength 0.01 as in exp2.
 # Units: µm, s, pN.
 physics: {brownian: true}
@@ -37,7 +37,7 @@ fingertips:
 controller:
   kind: paper
   k_q: 5.0e-4
-  L_k: [1.4e-9, 1.4e-9]
+  L_k: [1.2e-7, 1.2e-7]
   chi: 2
   collision_distance_um: 7.5
   collision_strength: 0.01
