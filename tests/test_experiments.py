@@ -131,3 +131,14 @@ def test_reproduce_reports_exp3_rigid_as_not_applicable(tmp_path) -> None:
     summary = json.loads((tmp_path / "summary.json").read_text())
     assert summary["experiments"] == [] and "exp3" in summary["not_applicable"]
     assert not list(tmp_path.glob("*.nc"))  # nothing was run
+
+
+def test_the_report_quotes_the_paper_and_gives_our_reading_apart(contact_runs) -> None:
+    claims = _claims(contact_runs[1]["exp1"])
+    r = claims["fingertips of different hands ≥ r apart"]
+    assert r.paper_says == "r = 3.25 µm"  # what the paper prints
+    assert "8.25 µm between centres" in r.reading
+    assert "no upper bound" in claims["hands turned by themselves"].reading
+    stays = claims["objects stay inside"]
+    assert "to the end" in stays.note  # when they are inside for good, not the first entry
+    assert "first entry" in claims["objects inside the region by 17 s"].note

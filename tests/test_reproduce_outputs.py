@@ -163,7 +163,7 @@ def test_run_experiment_writes_everything_and_the_report(
 
     report, summary = write_report([contact, rigid], out)
     text = report.read_text()
-    assert "| claim | paper | measured | threshold | result |" in text
+    assert "| claim | paper | our reading | measured | threshold | result |" in text
     for outcome in (contact, rigid):
         for claim in outcome.claims:
             assert claim.name in text
@@ -181,7 +181,7 @@ def test_run_experiment_writes_everything_and_the_report(
     assert all((out / f).is_file() for f in first["files"].values())
     claim = first["claims"][0]
     assert set(claim) == {"name", "paper_says", "measured", "threshold", "passed", "unit", "note",
-                          "op", "limit"}  # fmt: skip
+                          "op", "limit", "reading"}  # fmt: skip
     assert [c["passed"] for c in first["claims"]] == [c.passed for c in contact.claims]
 
 

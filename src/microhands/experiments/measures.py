@@ -98,6 +98,9 @@ class Claim:
         Unit of ``measured``.
     note
         How it was measured, when the name does not say it.
+    reading
+        How this project reads the paper's words or numbers, with the reason, where that is not
+        simply what the paper prints (empty otherwise).
     op, limit
         The pass condition as data: ``measured op limit`` with ``op`` one of <, ≤, >, ≥, =, or
         ``±`` for ``|measured − limit| ≤`` a tolerance; ``""`` when the claim has no number.
@@ -113,6 +116,7 @@ class Claim:
     note: str = ""
     op: str = ""
     limit: float = float("nan")
+    reading: str = ""
 
     def as_dict(self) -> dict[str, object]:
         """The claim as JSON-ready values (non-finite numbers as strings)."""
@@ -146,6 +150,7 @@ def check(
     unit: str = "",
     note: str = "",
     threshold: str | None = None,
+    reading: str = "",
 ) -> Claim:
     """A :class:`Claim` that passes when ``measured op limit`` (``op``: <, ≤, >, ≥, =).
 
@@ -156,7 +161,8 @@ def check(
     text = threshold or f"{op} {limit:g} {unit}".strip()
     value = float(measured) if number else measured
     return Claim(name=name, paper_says=paper_says, measured=value, threshold=text,
-                 passed=passed, unit=unit, note=note, op=op, limit=float(limit))  # fmt: skip
+                 passed=passed, unit=unit, note=note, op=op, limit=float(limit),
+                 reading=reading)  # fmt: skip
 
 
 def worst_value(values: NDArray[np.float64], op: str, limit: float) -> float:

@@ -64,6 +64,9 @@ class Experiment:
     phase_starts_s
         Times at which task phases start, excluded from the V check besides changes of
         ``phase*`` telemetry.
+    printed_collision_distance_um
+        The collision distance r the paper prints for the experiment (the scenario may read it
+        differently; the claim then says how).
     rigid_not_applicable
         Why the experiment cannot run in the rigid-grasp plant (empty: it can). ``microhands
         reproduce --plant rigid`` then reports it as not applicable instead of running it.
@@ -89,6 +92,7 @@ class Experiment:
     stage_goal_um: tuple[float, float] | None = None
     phase_starts_s: tuple[float, ...] = ()
     rigid_not_applicable: str = ""
+    printed_collision_distance_um: float | None = None
 
     def __post_init__(self) -> None:
         if not self.resource:
@@ -139,6 +143,13 @@ def _entry_claims(
     paper's 'inside by t and afterwards')."""
     name, paper, stay_name, rule = what
     first = m.first_time(result, inside)
+    outside = np.flatnonzero(~inside)
+    if not len(outside):
+        stays = f"; so at every frame from {result.time[0]:.2f} s to the end"
+    elif outside[-1] + 1 < len(inside):
+        stays = f"; so at every frame from {result.time[outside[-1] + 1]:.2f} s to the end"
+    else:
+        stays = "; not so at the last frame"
     start = (
         int(np.searchsorted(result.time, by_s - 1e-9)) if from_deadline else int(np.argmax(inside))
     )
@@ -146,9 +157,9 @@ def _entry_claims(
     since = f"from {by_s:g} s on" if from_deadline else "after that"
     return [
         check(f"{name} by {by_s:g} s", paper, first if np.isfinite(first) else "never", "≤", by_s,
-              "s", note=f"first frame with {rule}"),
+              "s", note=f"first entry: first frame with {rule}"),
         check(stay_name, "and afterwards", after, "≥", fraction, "",
-              note=f"fraction of frames {since} with {rule}"),
+              note=f"fraction of frames {since} with {rule}{stays}"),
     ]  # fmt: skip
 
 
@@ -184,7 +195,7 @@ def experiment1_claims(result: SimulationResult, experiment: Experiment) -> list
     if experiment.paper_region is not None and "region_reference" in result.telemetry:
         # the paper's own region, strictly: inside it, at every frame after the first
         inside = np.all(m.region_excess_um(result, [experiment.paper_region]) <= 0.0, axis=1)
-        rule = "every object strictly inside the paper's region, at every frame afterwards"
+        rule = "every object strictly inside the paper's region"
         fraction = 1.0
     elif shapes:
         inside = np.all(m.region_excess_um(result, shapes) <= m.INSIDE_TOLERANCE_UM, axis=1)
@@ -198,10 +209,16 @@ def experiment1_claims(result: SimulationResult, experiment: Experiment) -> list
     )
     r = float(m.scenario_data(result).get("controller", {}).get("collision_distance_um", np.nan))
     closest = float(m.inter_hand_distance_um(result).min())
+    printed = experiment.printed_collision_distance_um
+    paper_r = f"r = {printed:g} µm" if printed is not None else "collision distance r"
+    reading = (f"r read as the surface gap between beads of different hands: {r:g} µm between "
+               "centres (centres of 5 µm beads cannot come closer than 5 µm, so the printed value "
+               "could never act)") if printed is not None and printed != r else ""  # fmt: skip
     claims.append(
-        check("fingertips of different hands ≥ r apart", f"collision distance r = {r:g} µm",
+        check("fingertips of different hands ≥ r apart", paper_r,
               closest, "≥", r - m.DISTANCE_TOLERANCE_UM, "µm",
-              note=f"smallest centre distance; tolerance {m.DISTANCE_TOLERANCE_UM:g} µm below r")
+              note=f"smallest centre distance; tolerance {m.DISTANCE_TOLERANCE_UM:g} µm below r",
+              reading=reading)
     )  # fmt: skip
     late = result.time > experiment.tracking_after_s
     error = m.stage_error_um(result)[late]
@@ -214,8 +231,11 @@ def experiment1_claims(result: SimulationResult, experiment: Experiment) -> list
     claims.append(_escape_claim(result, "objects grasped throughout"))
     turned = float(np.abs(m.hand_angle_deg(result)).max())
     claims.append(
-        check("hands turned by themselves", "hands rotate slightly to avoid each other", turned,
-              ">", m.SELF_ROTATION_DEG, "°", note="largest |hand angle|")
+        check("hands turned by themselves",
+              "the micro-hands are slightly rotated automatically to avoid collisions (Fig. 13)",
+              turned, ">", m.SELF_ROTATION_DEG, "°", note="largest |hand angle|",
+              reading="turned by more than 0.5°; the paper's text gives no number for "
+                      "'slightly', so no upper bound is checked")
     )  # fmt: skip
     return claims
 
@@ -323,6 +343,7 @@ EXPERIMENTS: dict[str, Experiment] = {
         figures="Fig. 12, 13",
         snapshot_times_s=(0.0, 3.0, 5.0, 17.0),
         claims=experiment1_claims,
+        printed_collision_distance_um=3.25,
         paper_region=Circle(radius_um=10.5),  # the scenario's controller aims at 10.0 µm
     ),
     "exp2": Experiment(

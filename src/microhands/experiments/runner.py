@@ -250,12 +250,13 @@ def _experiment_section(outcome: ExperimentOutcome, out: Path) -> list[str]:
         f"Plant: {outcome.plant}; seed {outcome.seed}; wall time {outcome.wall_time_s:.1f} s; "
         f"{passed} of {len(outcome.claims)} claims pass. Command: `{outcome.command}`",
         "",
-        "| claim | paper | measured | threshold | result |",
-        "|---|---|---|---|---|",
+        "| claim | paper | our reading | measured | threshold | result |",
+        "|---|---|---|---|---|---|",
     ]
     for c in outcome.claims:
         note = f" ({c.note})" if c.note else ""
-        cells = (f"{c.name}{note}", c.paper_says, format_measured(c), c.threshold,
+        cells = (f"{c.name}{note}", c.paper_says, c.reading or "as printed", format_measured(c),
+                 c.threshold,
                  "pass" if c.passed else "**FAIL**")  # fmt: skip
         lines.append("| " + " | ".join(_cell(cell) for cell in cells) + " |")
     return [*lines, "", *_figure_links(outcome, out), ""]
