@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 import xarray as xr
@@ -64,3 +66,26 @@ def test_result_file_is_self_describing(tmp_path) -> None:
 def test_save_into_missing_directory_fails_cleanly(tmp_path) -> None:
     with pytest.raises(FileNotFoundError, match="does not exist"):
         _run(5).save(tmp_path / "missing" / "run.nc")
+
+
+def test_every_numeric_variable_has_units_and_bodies_have_names(tmp_path) -> None:
+    import xarray as xr
+
+    from microhands.experiments.runner import load_experiment
+    from microhands.simulator import simulate
+    from microhands.storage.events import EVENT_VALUE_UNITS
+
+    scenario = load_experiment("exp3").model_copy()
+    setup = scenario.to_setup()
+    setup = dataclasses.replace(setup, timing=dataclasses.replace(setup.timing, duration_s=0.5))
+    result = simulate(setup, scenario.make_controller(setup), scenario_text=scenario.to_yaml())
+    path = result.save(tmp_path / "r.nc")
+    with xr.open_dataset(path) as ds:
+        numeric = [v for v in ds.variables if ds[v].dtype.kind in "fiub"]
+        assert [v for v in numeric if "units" not in ds[v].attrs] == []
+        assert ds["fingertip_name"].values[3] == "fingertips[3]"
+        assert ds["hand_name"].values.tolist() == ["hands[0]", "hands[1]"]
+        assert ds["phase_started"].dims == ("time", "phase")
+        kinds, units = ds["event_kind"].values, ds["event_value_units"].values
+        assert len(kinds) > 0
+        assert all(u == EVENT_VALUE_UNITS[k][0] for k, u in zip(kinds, units, strict=True))

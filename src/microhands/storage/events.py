@@ -19,6 +19,19 @@ EventKind = Literal[
 
 EVENT_KINDS: tuple[str, ...] = EventKind.__args__  # type: ignore[attr-defined]
 
+EVENT_VALUE_UNITS: dict[str, tuple[str, str]] = {
+    "bead_escape": ("um", "largest trap–bead distance during the frame"),
+    "bead_recaptured": ("um", "trap–bead distance at the end of the frame"),
+    "contact_begin": ("um", "overlap depth of the pair (< 0: gap)"),
+    "contact_end": ("um", "overlap depth of the pair (< 0: gap)"),
+    "contact_unresolved": ("um", "largest overlap the contact solver left"),
+    "stage_limit": ("", "no value (NaN)"),
+    "trap_outside_fov": ("", "no value (NaN)"),
+    "detection_missed": ("frames", "frames since the body was last detected"),
+    "identity_lost": ("frames", "frames since the body was last detected"),
+}
+"""Unit and meaning of :attr:`Event.value` for each kind (written per event into result files)."""
+
 
 @dataclass(frozen=True, kw_only=True, slots=True)
 class Event:

@@ -17,7 +17,7 @@ import xarray as xr
 from numpy.typing import NDArray
 
 from microhands.storage.atomic import write_atomically
-from microhands.storage.events import Event
+from microhands.storage.events import EVENT_VALUE_UNITS, Event
 
 FloatArray = NDArray[np.float64]
 
@@ -59,6 +59,12 @@ TELEMETRY_DIMS: dict[str, tuple[tuple[str, ...], str, str]] = {
     "lyapunov_hand_adaptation": ((), "", "V: hand adaptation terms"),
     "lyapunov_stage_sliding": ((), "", "V: 1/2 s^T M s"),
     "lyapunov_stage_adaptation": ((), "", "V: stage adaptation term"),
+    "collision_pairs": ((), "1", "pairs of fingertips of different hands closer than r"),
+    "collision_guarded": ((), "1", "collision pairs pushed straight apart by the guard"),
+    "saturated": ((), "1", "fingertips whose trap command was saturated"),
+    "speed_limited_hands": ((), "1", "hands whose region feedback was scaled to the speed cap"),
+    "phase_started": (("phase",), "1", "1 once the task phase has started"),
+    "phase_finished": (("phase",), "1", "1 once the task phase has finished"),
 }
 """Dims, units and meaning of the telemetry of the paper's controller; other signals get
 generic dims ``<name>_dim<i>``."""
@@ -124,10 +130,11 @@ class SimulationResult:
                 attrs = {}
             data_vars[name] = xr.Variable(("time", *dims), values, {**attrs, "role": "telemetry"})
         data_vars["fingertip_hand"] = xr.Variable(
-            ("fingertip",), self.fingertip_hand, {"long_name": "hand of each fingertip, -1: none"}
-        )
+            ("fingertip",), self.fingertip_hand,
+            {"units": "1", "long_name": "hand of each fingertip, -1: none"},
+        )  # fmt: skip
         data_vars["hand_object"] = xr.Variable(
-            ("hand",), self.hand_object, {"long_name": "object grasped by each hand"}
+            ("hand",), self.hand_object, {"units": "1", "long_name": "object grasped by each hand"}
         )
         data_vars["fingertip_radius"] = xr.Variable(
             ("fingertip",), self.fingertip_radius_um, {"units": "um", "long_name": "bead radius"}
@@ -145,9 +152,29 @@ class SimulationResult:
                 ("event",), np.array([getattr(e, attr) for e in self.events], dtype=str)
             )
         data_vars["event_value"] = xr.Variable(
-            ("event",), np.array([e.value for e in self.events], dtype=float)
+            ("event",), np.array([e.value for e in self.events], dtype=float),
+            {"units": "see event_value_units", "long_name": "number qualifying the event"},
+        )  # fmt: skip
+        data_vars["event_value_units"] = xr.Variable(
+            ("event",), np.array([EVENT_VALUE_UNITS.get(e.kind, ("", ""))[0] for e in self.events],
+                                 dtype=str),
+            {"long_name": "unit of event_value, by event kind"},
+        )  # fmt: skip
+        n_tips, n_objects = (
+            len(self.fingertip_hand),
+            self.object_semi_axes_um.reshape(-1, 2).shape[0],
         )
-        coords = {"time": ("time", self.time, {"units": "s"}), "axis": ["x", "y"]}
+        n_hands = len(self.hand_object)
+        coords = {
+            "time": ("time", self.time, {"units": "s"}),
+            "axis": ["x", "y"],
+            "fingertip": ("fingertip", np.arange(n_tips), {"units": "1"}),
+            "fingertip_name": ("fingertip", [f"fingertips[{i}]" for i in range(n_tips)]),
+            "object": ("object", np.arange(n_objects), {"units": "1"}),
+            "object_name": ("object", [f"objects[{k}]" for k in range(n_objects)]),
+            "hand": ("hand", np.arange(n_hands), {"units": "1"}),
+            "hand_name": ("hand", [f"hands[{k}]" for k in range(n_hands)]),
+        }
         return xr.Dataset(data_vars, coords=coords, attrs=dict(self.attrs))
 
     @classmethod
