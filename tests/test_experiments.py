@@ -142,3 +142,24 @@ def test_the_report_quotes_the_paper_and_gives_our_reading_apart(contact_runs) -
     stays = claims["objects stay inside"]
     assert "to the end" in stays.note  # when they are inside for good, not the first entry
     assert "first entry" in claims["objects inside the region by 17 s"].note
+
+
+def test_region_distance_is_the_objects_distance_to_the_boundary(contact_runs) -> None:
+    import numpy as np
+
+    from microhands.experiments import measures as m
+    from microhands.storage.result import load_result
+
+    _, outcomes = contact_runs
+    one = load_result(outcomes["exp1"].files["result"])
+    distance = m.region_distance_um(one, m.region_shapes_over_time(one))
+    x, reference = one["x"], one["region_reference"]
+    for k, obj in enumerate(one.hand_object):  # circle of 10 µm, no scaling: |x − x_o| − R
+        expected = np.linalg.norm(x[:, obj] - reference[:, k], axis=1) - 10.0
+        np.testing.assert_allclose(distance[:, k], expected, atol=1e-12)
+    three = load_result(outcomes["exp3"].files["result"])
+    schedule = m.region_shapes_over_time(three)
+    ((merge, keep, other),) = schedule.merges
+    after = m.region_distance_um(three, schedule)[merge:]
+    assert np.isnan(after[:, other]).all() and np.isfinite(after[:, keep]).all()
+    assert "region_distance" in outcomes["exp3"].files

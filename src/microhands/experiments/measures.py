@@ -30,7 +30,7 @@ import numpy as np
 import yaml
 from numpy.typing import NDArray
 
-from microhands.control.region_shapes import Region
+from microhands.control.region_shapes import Circle, Region
 from microhands.physics.surface_distance import surface_gaps
 from microhands.storage.result import SimulationResult
 
@@ -304,10 +304,13 @@ class ShapeSchedule:
         Shape of each hand at frame 0.
     changes
         ``(frame, hand, shape)`` in frame order: from ``frame`` on, ``hand`` has ``shape``.
+    merges
+        ``(frame, keep, other)``: from ``frame`` on, hand ``keep`` holds the objects of both.
     """
 
     initial: tuple[Region | None, ...]
     changes: tuple[tuple[int, int, Region | None], ...] = ()
+    merges: tuple[tuple[int, int, int], ...] = ()
 
     def at(self, frame: int) -> list[Region | None]:
         """Each hand's shape at ``frame``."""
@@ -335,6 +338,7 @@ def region_shapes_over_time(result: SimulationResult) -> ShapeSchedule | None:
     initial = [r.shape for r in regions] * (n_hands if len(regions) == 1 else 1)
     started = result.telemetry.get("phase_started")
     changes: list[tuple[int, int, Region | None]] = []
+    merges: list[tuple[int, int, int]] = []
     for i, phase in enumerate(getattr(controller, "phases", ())):
         hits = np.flatnonzero(started[:, i] > 0) if started is not None else ()
         if not len(hits):
@@ -346,8 +350,9 @@ def region_shapes_over_time(result: SimulationResult) -> ShapeSchedule | None:
                 changes += [(int(hits[0]), int(k), action.region.shape) for k in hands]
             elif hasattr(action, "keep") and hasattr(action, "other"):
                 changes.append((int(hits[0]), int(action.other), None))
+                merges.append((int(hits[0]), int(action.keep), int(action.other)))
     changes.sort(key=lambda change: change[0])
-    return ShapeSchedule(initial=tuple(initial), changes=tuple(changes))
+    return ShapeSchedule(initial=tuple(initial), changes=tuple(changes), merges=tuple(merges))
 
 
 def region_excess_um(result: SimulationResult, shapes: Sequence[Region]) -> FloatArray:
@@ -366,6 +371,61 @@ def region_excess_um(result: SimulationResult, shapes: Sequence[Region]) -> Floa
         norm = np.maximum(np.linalg.norm(grad, axis=-1), 1e-12)
         excess[:, k] = (np.maximum(h, 0.0) / norm).max(axis=1) * scaling[:, k].mean(axis=1)
     return excess
+
+
+def region_distance_um(result: SimulationResult, schedule: ShapeSchedule) -> FloatArray:
+    """Signed distance of each hand's object to its region's boundary per frame (µm), (T, H):
+    > 0 outside, < 0 inside, NaN while the hand has no region (merged away). A hand that holds
+    several objects after a merge is represented by their mean position, as the controller
+    does.
+
+    Exact for circles (``(|ΔX| − R)`` times the scaling); for other shapes to first order,
+    ``max_l h_l/‖∇h_l‖`` times the mean scaling (exact on the boundary). Follows the shape
+    ``schedule`` frame by frame.
+    """
+    x, reference, scaling = result["x"], result["region_reference"], result["region_scaling"]
+    n_frames, n_hands = reference.shape[:2]
+    held = np.zeros((n_frames, n_hands, x.shape[1]))  # which objects each hand holds, per frame
+    held[:, np.arange(n_hands), result.hand_object] = 1.0
+    for frame, keep, other in schedule.merges:
+        held[frame:, keep] += held[frame:, other]
+        held[frame:, other] = 0.0
+    point = np.einsum("tho,toa->tha", held, x) / np.maximum(held.sum(axis=2), 1.0)[..., None]
+    distance = np.full((n_frames, n_hands), np.nan)
+    boundaries = sorted({0, *(frame for frame, _, _ in schedule.changes)})
+    for start, stop in zip(boundaries, [*boundaries[1:], n_frames], strict=True):
+        shapes = schedule.at(start)
+        for k in range(n_hands):
+            shape = shapes[k] if k < len(shapes) else None
+            if shape is None or stop <= start:
+                continue
+            s = scaling[start:stop, k]
+            dX = (point[start:stop, k] - reference[start:stop, k]) / s
+            if isinstance(shape, Circle):
+                d = np.linalg.norm(dX, axis=1) - shape.radius_um
+            else:
+                h, grad = shape.constraints(dX)
+                d = (h / np.maximum(np.linalg.norm(grad, axis=-1), 1e-12)).max(axis=1)
+            distance[start:stop, k] = d * s.mean(axis=1)
+    return distance
+
+
+def phase_starts(result: SimulationResult) -> list[tuple[float, str]]:
+    """(time, name) of every task phase that started, from the ``phase_started`` telemetry and
+    the phase names of the result's scenario."""
+    started = result.telemetry.get("phase_started")
+    if started is None:
+        return []
+    names = [str(p.get("name", f"phase {i}")) for i, p in
+             enumerate(scenario_data(result).get("timeline") or [])]  # fmt: skip
+    found = []
+    for i in range(started.shape[1]):
+        hits = np.flatnonzero(started[:, i] > 0)
+        if len(hits):
+            found.append(
+                (float(result.time[hits[0]]), names[i] if i < len(names) else f"phase {i}")
+            )
+    return found
 
 
 def escapes(result: SimulationResult) -> int:

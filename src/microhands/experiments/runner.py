@@ -11,7 +11,13 @@ from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
 from typing import Literal
 
-from microhands.experiments.measures import Claim, region_shapes_over_time
+from microhands.experiments.measures import (
+    Claim,
+    ShapeSchedule,
+    phase_starts,
+    region_distance_um,
+    region_shapes_over_time,
+)
 from microhands.experiments.registry import (
     Experiment,
     get_experiment,
@@ -183,6 +189,11 @@ def run_experiment(
     files = {"result": result.save(out / f"{stem}.nc")}
     shapes = region_shapes_over_time(result)
     files["region_errors"] = plotting.region_error_figure(result, out / f"{stem}_region_errors.png")
+    if shapes is not None and "region_reference" in result.telemetry:
+        files["region_distance"] = plotting.region_distance_figure(
+            result, region_distance_um(result, shapes), out / f"{stem}_region_distance.png",
+            marks=_paper_region_marks(experiment, shapes), phases=phase_starts(result),
+        )  # fmt: skip
     files["stage"] = plotting.stage_figure(result, out / f"{stem}_stage.png")
     times = experiment.snapshot_times_s
     files["snapshots"] = plotting.snapshot_panels(
@@ -204,6 +215,19 @@ def run_experiment(
         seed=int(setup.seed),
         command=f"microhands reproduce {name} --out {out} --plant {plant}",
     )
+
+
+def _paper_region_marks(experiment: Experiment, shapes: ShapeSchedule) -> list[tuple[float, str]]:
+    """The paper's own region as an offset from the one the controller aims at (circles)."""
+    from microhands.control.region_shapes import Circle
+
+    aim = shapes.initial[0] if shapes.initial else None
+    paper = experiment.paper_region
+    if isinstance(aim, Circle) and isinstance(paper, Circle) and paper != aim:
+        return [
+            (paper.radius_um - aim.radius_um, f"the paper's region (R = {paper.radius_um:g} µm)")
+        ]
+    return []
 
 
 def versions() -> dict[str, str]:

@@ -194,6 +194,42 @@ def region_error_figure(result: SimulationResult, path: str | Path, log_y: bool 
     return Path(path)
 
 
+def region_distance_figure(
+    result: SimulationResult,
+    distance_um: np.ndarray,
+    path: str | Path,
+    *,
+    marks: Sequence[tuple[float, str]] = (),
+    phases: Sequence[tuple[float, str]] = (),
+) -> Path:
+    """Save each object's signed distance to its hand's region boundary over time (µm).
+
+    ``distance_um`` (T, H): > 0 outside, < 0 inside, NaN where a hand has no region. 0 is the
+    boundary the controller aims at; ``marks`` are further boundaries as (offset in µm, label),
+    e.g. the paper's region 0.5 µm outside the aim; ``phases`` (time, name) are drawn as vertical
+    lines (release, merge, …).
+    """
+    t = result.time
+    fig, ax = plt.subplots(figsize=(7.0, 4.0))
+    for k in range(distance_um.shape[1]):
+        ax.plot(t, distance_um[:, k], color=HAND_COLOURS[k % len(HAND_COLOURS)], lw=1.0,
+                label=f"object of hand {k}")  # fmt: skip
+    ax.axhline(0.0, color="forestgreen", ls="--", lw=1.0, label="region the controller aims at")
+    for offset, label in marks:
+        ax.axhline(offset, color="k", ls=":", lw=1.0, label=label)
+    for time_s, name in phases:
+        ax.axvline(time_s, color="0.5", lw=0.8)
+        ax.annotate(name, (time_s, 1.0), xycoords=("data", "axes fraction"), rotation=90,
+                    va="top", ha="right", fontsize=8, color="0.3")  # fmt: skip
+    ax.set(title="distance to the region boundary (> 0 outside)", xlabel="t (s)",
+           ylabel="signed distance (µm)")  # fmt: skip
+    ax.legend(loc="best", fontsize="small")
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return Path(path)
+
+
 def stage_figure(result: SimulationResult, path: str | Path) -> Path:
     """Save the stage's path, desired against actual, and its error z − z_d over time.
 
