@@ -93,7 +93,10 @@ def test_result_files_and_report(contact_runs) -> None:
     for outcome in outcomes.values():
         result = load_result(outcome.files["result"])
         assert "region_error" in result.telemetry and len(result.time) > 0
-        for kind in ("region_errors", "stage", "snapshots"):
+        kinds = {"region_errors", "region_distance", "snapshots"}
+        kinds |= {"stage"} if outcome.experiment.name != "exp2" else set()  # exp2's stage holds
+        assert kinds <= set(outcome.files)
+        for kind in kinds:
             assert outcome.files[kind].stat().st_size > 10_000
 
 

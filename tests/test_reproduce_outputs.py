@@ -152,10 +152,11 @@ def test_run_experiment_writes_everything_and_the_report(
     out.mkdir()
     contact = run_experiment("exp2", out, "contact", progress=False, animation=False)
     rigid = run_experiment("exp1", out, "rigid", progress=False, max_frames=8)
-    assert set(contact.files) == {"result", "region_errors", "region_distance", "stage",
-                                  "snapshots"}  # fmt: skip
-    assert set(rigid.files) == {"result", "region_errors", "region_distance", "stage",
-                                "snapshots", "lyapunov", "animation"}  # fmt: skip
+    # the stand-ins' stage holds still: no stage figure of empty panels (exp1/exp3's own runs
+    # in test_experiments.py have one)
+    assert set(contact.files) == {"result", "region_errors", "region_distance", "snapshots"}
+    assert set(rigid.files) == {"result", "region_errors", "region_distance", "snapshots",
+                                "lyapunov", "animation"}  # fmt: skip
     assert rigid.stem == "exp1_rigid" and (out / "exp1_rigid_animation.gif").is_file()
     v_claim, coverage = rigid.claims[-2:]
     assert v_claim.name == "V non-increasing" and v_claim.passed  # noise-free rigid plant

@@ -11,6 +11,8 @@ from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
 from typing import Literal
 
+import numpy as np
+
 from microhands.experiments.measures import (
     Claim,
     ShapeSchedule,
@@ -194,7 +196,8 @@ def run_experiment(
             result, region_distance_um(result, shapes), out / f"{stem}_region_distance.png",
             marks=_paper_region_marks(experiment, shapes), phases=phase_starts(result),
         )  # fmt: skip
-    files["stage"] = plotting.stage_figure(result, out / f"{stem}_stage.png")
+    if _stage_moves(result):  # a stage held still would give empty panels
+        files["stage"] = plotting.stage_figure(result, out / f"{stem}_stage.png")
     times = experiment.snapshot_times_s
     files["snapshots"] = plotting.snapshot_panels(
         result, times, out / f"{stem}_snapshots.png", shapes, columns=min(len(times), 4)
@@ -215,6 +218,13 @@ def run_experiment(
         seed=int(setup.seed),
         command=f"microhands reproduce {name} --out {out} --plant {plant}",
     )
+
+
+def _stage_moves(result: SimulationResult) -> bool:
+    """Whether the stage moved, or was ever away from where it was asked to be."""
+    z, desired = result["z"], result["z_desired"]
+    error = np.abs(z - desired)
+    return bool(np.ptp(z, axis=0).any() or (np.isfinite(error) & (error > 0)).any())
 
 
 def _paper_region_marks(experiment: Experiment, shapes: ShapeSchedule) -> list[tuple[float, str]]:

@@ -79,9 +79,16 @@ def draw_regions(
                    linewidths=1.2)  # fmt: skip
 
 
-def draw_fov(ax: Axes, result: SimulationResult, frame: int, shapes: Shapes | None = None) -> None:
+def draw_fov(
+    ax: Axes,
+    result: SimulationResult,
+    frame: int,
+    shapes: Shapes | None = None,
+    limits: tuple[tuple[float, float], tuple[float, float]] | None = None,
+) -> None:
     """Draw the FOV at one frame, stage frame: objects, beads (coloured by hand), traps, trails,
-    and the regions when their ``shapes`` are given."""
+    and the regions when their ``shapes`` are given; ``limits`` ((x0, x1), (y0, y1)) fixes the
+    axes (default: the FOV with a 2 µm margin)."""
     z = result["z"][frame]
     fov = (float(result.attrs["fov_x_um"]), float(result.attrs["fov_y_um"]))
     if shapes:
@@ -104,8 +111,9 @@ def draw_fov(ax: Axes, result: SimulationResult, frame: int, shapes: Shapes | No
         ax.add_patch(Circle(tuple(bead), radius, facecolor=colour, edgecolor="k", alpha=0.55))
         ax.plot(*traps[i], marker="+", color="crimson", ms=8, mew=1.5)
     ax.set_aspect("equal")
-    ax.set_xlim(z[0] - 2, z[0] + fov[0] + 2)
-    ax.set_ylim(z[1] - 2, z[1] + fov[1] + 2)
+    (x0, x1), (y0, y1) = limits or ((z[0] - 2, z[0] + fov[0] + 2), (z[1] - 2, z[1] + fov[1] + 2))
+    ax.set_xlim(x0, x1)
+    ax.set_ylim(y0, y1)
     ax.set_title(f"t = {result.time[frame]:.2f} s")
     ax.set_xlabel("x (µm, stage frame)")
     ax.set_ylabel("y (µm)")
@@ -123,15 +131,42 @@ def snapshot_panels(
     columns = columns or len(times_s)
     rows = -(-len(times_s) // columns)
     fig, axes = plt.subplots(rows, columns, figsize=(4.2 * columns, 3.8 * rows), squeeze=False)
+    frames = [_frame_at(result, t) for t in times_s]
+    fov = (float(result.attrs["fov_x_um"]), float(result.attrs["fov_y_um"]))
+    z = result["z"][frames] if frames else np.zeros((1, 2))
+    limits = ((float(z[:, 0].min()) - 2, float(z[:, 0].max()) + fov[0] + 2),
+              (float(z[:, 1].min()) - 2, float(z[:, 1].max()) + fov[1] + 2))  # fmt: skip
     for n, ax in enumerate(axes.ravel()):
-        if n < len(times_s):
-            draw_fov(ax, result, _frame_at(result, times_s[n]), shapes)
+        if n < len(frames):
+            draw_fov(ax, result, frames[n], shapes, limits)
         else:
             ax.set_axis_off()
-    fig.tight_layout()
+    if frames:
+        _snapshot_legend(fig, result, shapes is not None)
+    fig.tight_layout(rect=(0.0, 0.5 / (3.8 * rows), 1.0, 1.0))
     fig.savefig(path, dpi=120)
     plt.close(fig)
     return Path(path)
+
+
+def _snapshot_legend(fig: plt.Figure, result: SimulationResult, regions: bool) -> None:
+    """One legend for all panels: beads by hand, traps, objects and trails, FOV, regions."""
+    from matplotlib.lines import Line2D
+    from matplotlib.patches import Patch
+
+    hands = sorted({int(h) for h in result.fingertip_hand if h >= 0})
+    handles = [Patch(facecolor=HAND_COLOURS[k % len(HAND_COLOURS)], edgecolor="k", alpha=0.55,
+                     label=f"beads of hand {k}") for k in hands]  # fmt: skip
+    handles += [
+        Line2D([], [], marker="+", color="crimson", ls="none", ms=8, mew=1.5, label="traps"),
+        Patch(facecolor="#b5946a", edgecolor="#5c4326", label="objects"),
+        Line2D([], [], color="0.55", lw=0.8, label="object trails"),
+        Line2D([], [], color="0.4", ls="--", lw=1.0, label="field of view"),
+    ]
+    if regions:
+        handles.append(Line2D([], [], color="forestgreen", ls="--", lw=1.2, label="region"))
+    fig.legend(handles=handles, loc="lower center", ncol=len(handles), fontsize="small",
+               frameon=False, bbox_to_anchor=(0.5, 0.0))  # fmt: skip
 
 
 def overview_figure(result: SimulationResult, path: str | Path) -> Path:
@@ -142,7 +177,7 @@ def overview_figure(result: SimulationResult, path: str | Path) -> Path:
     ax.plot(*result["z"].T, label="actual")
     if np.isfinite(result["z_desired"]).any():
         ax.plot(*result["z_desired"].T, ls="--", label="desired")
-    ax.set(title="stage path z", xlabel="z₁ (µm)", ylabel="z₂ (µm)")
+    ax.set(title="stage path z", xlabel="z₁ (µm)", ylabel="z₂ (µm)", aspect="equal")
     ax.legend()
     ax = axes[0, 1]
     lag = np.linalg.norm(result["q_actual"] + result["z"][:, None] - result["y"], axis=-1)
