@@ -204,14 +204,18 @@ def load_scenario(path: str | Path) -> Scenario:
         If the file cannot be read or is not a valid scenario (see :func:`parse_scenario`).
     """
     path = Path(path)
+    return parse_scenario(read_text_file(path, "scenario file"), source=str(path))
+
+
+def read_text_file(path: Path, what: str) -> str:
+    """The UTF-8 text of ``path``; :class:`ScenarioError` (one line) if it cannot be read."""
     try:
-        text = path.read_text(encoding="utf-8")
+        return path.read_text(encoding="utf-8")
     except FileNotFoundError:
         raise ScenarioError(f"{path}: no such file") from None
     except IsADirectoryError:
-        raise ScenarioError(f"{path}: is a directory, not a scenario file") from None
+        raise ScenarioError(f"{path}: is a directory, not a {what}") from None
     except UnicodeDecodeError:
         raise ScenarioError(f"{path}: not a YAML file (not UTF-8 text)") from None
     except OSError as error:
         raise ScenarioError(f"{path}: cannot read ({error.strerror})") from None
-    return parse_scenario(text, source=str(path))

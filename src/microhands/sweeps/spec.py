@@ -35,7 +35,12 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_valida
 from microhands.errors import ScenarioError
 from microhands.experiments.registry import EXPERIMENTS
 from microhands.experiments.runner import load_experiment
-from microhands.scenario.loading import read_yaml_mapping, validate_scenario, validation_message
+from microhands.scenario.loading import (
+    read_text_file,
+    read_yaml_mapping,
+    validate_scenario,
+    validation_message,
+)
 from microhands.sweeps.measures import MEASURES
 
 MAX_SEEDS = 100_000
@@ -287,14 +292,5 @@ def _describe(parameters: tuple[str, ...], combination: tuple[Any, ...]) -> str:
 def load_sweep(path: str | Path) -> SweepPlan:
     """Read and check a sweep file (:func:`plan_sweep`); one-line :class:`ScenarioError`."""
     path = Path(path)
-    try:
-        text = path.read_text("utf-8")
-    except FileNotFoundError:
-        raise ScenarioError(f"{path}: no such file") from None
-    except IsADirectoryError:
-        raise ScenarioError(f"{path}: is a directory, not a sweep file") from None
-    except UnicodeDecodeError:
-        raise ScenarioError(f"{path}: not a YAML file (not UTF-8 text)") from None
-    except OSError as error:
-        raise ScenarioError(f"{path}: cannot read ({error.strerror})") from None
+    text = read_text_file(path, "sweep file")
     return plan_sweep(text, source=str(path), folder=path.parent)
