@@ -3,7 +3,7 @@
 # Each bead centre is 4 + 2.5 + 0.05 = 6.55 µm from its object's centre, at 0°, 90°, 180°, 270°.
 # The region's centre is 24, 18 µm from the FOV origin; the stage holds at z = (0, 0), so stage
 # and FOV frames coincide. Region strength λ = 1e-4: the region error grows like distance⁷ with
-# β = 4 (SPEC §4), so far from the region the feedback is capped at max_hand_speed_um_s (20 µm/s)
+# β = 4 (docs/model.md §3), so far from the region the feedback is capped at max_hand_speed_um_s (20 µm/s)
 # and within 1 µm of it the hands move at a few µm/s. Every other constant of the
 # controller takes its documented default; the nominal Ω of each hand is computed from the
 # physics. Rigid-grasp plant without Brownian motion. Units: µm, s, pN.

@@ -7,7 +7,7 @@ Checked in README.md, docs/*.md and the package's docstrings and comments:
 * code paths (``physics/stage.py``, ``tests/test_docs.py``, ``examples/push.yaml``; relative to
   the repository or to ``src/microhands/``) exist, and ``path.py: Name.attr`` names exist in them;
 * dotted names ``microhands.x.y`` import (a module, or an attribute of one);
-* nothing points at documents outside the repository.
+* nothing points at documents outside the repository (docs, code, examples, tests, scripts).
 """
 
 from __future__ import annotations
@@ -22,6 +22,11 @@ ROOT = Path(__file__).resolve().parents[1]
 PACKAGE = ROOT / "src" / "microhands"
 DOCUMENTS = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
 SOURCES = sorted(PACKAGE.rglob("*.py"))
+OTHER_FILES = sorted(
+    [*(ROOT / "examples").rglob("*.yaml"), *(ROOT / "benchmarks").glob("*.py"),
+     *(ROOT / "scripts").glob("*"), *(ROOT / "tests").glob("*.py"), ROOT / "pyproject.toml",
+     ROOT / ".ci" / "run"]
+)  # fmt: skip
 
 LINK = re.compile(r"\[[^\]]*\]\(([^)\s]+)\)")
 CODE = re.compile(r"`([^`\n]+)`")
@@ -118,7 +123,9 @@ def test_docstrings_cite_names_that_exist() -> None:
 
 def test_nothing_points_outside_the_repository() -> None:
     offending = []
-    for path in [*DOCUMENTS, *SOURCES]:
+    for path in [*DOCUMENTS, *SOURCES, *OTHER_FILES]:
+        if path == Path(__file__).resolve():
+            continue  # the patterns themselves
         for number, line in enumerate(path.read_text().splitlines(), start=1):
             if any(pattern.search(line) for pattern in OUTSIDE):
                 offending.append(f"{path.relative_to(ROOT)}:{number}: {line.strip()}")
