@@ -320,6 +320,7 @@ def _engine_error(error: Exception) -> NoReturn:
 def _reproduce_over_seeds(
     names: list[str], plant: str, seeds: int, out: Path, workers: int | None, scheduler: str | None
 ) -> None:
+    from microhands.sweeps.results import claim_statistics
     from microhands.sweeps.seeds import reproduce_over_seeds
 
     try:
@@ -329,13 +330,11 @@ def _reproduce_over_seeds(
     except (OSError, TimeoutError) as error:
         _engine_error(error)
     for stem, outcome in report.outcomes.items():
-        dataset = outcome.dataset
         typer.echo(f"{stem} over {seeds} seeds ({outcome.wall_time_s:.1f} s)")
-        if "claim" not in dataset.dims:
+        if "claim" not in outcome.dataset.dims:
             continue
-        rates = dataset["claim_passed"].mean("seed").values
-        for name, rate in zip(dataset["claim"].values, rates, strict=True):
-            typer.echo(f"  {rate:6.0%}  {name}")
+        for stats in claim_statistics(outcome.dataset, {}):
+            typer.echo(f"  {stats['pass_rate']:6.0%}  {stats['name']}")
     typer.echo(f"wrote {report.report} and {report.summary} ({report.wall_time_s:.1f} s)")
 
 

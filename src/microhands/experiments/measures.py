@@ -195,6 +195,14 @@ def first_time(result: SimulationResult, mask: NDArray[np.bool_]) -> float:
     return float(result.time[hits[0]]) if len(hits) else float("nan")
 
 
+def holds_from_s(result: SimulationResult, mask: NDArray[np.bool_]) -> float:
+    """Time from which ``mask`` holds at every frame to the end (NaN: not at the last frame)."""
+    if not len(mask) or not mask[-1]:
+        return float("nan")
+    outside = np.flatnonzero(~mask)
+    return float(result.time[outside[-1] + 1 if len(outside) else 0])
+
+
 def fraction_after(mask: NDArray[np.bool_], start: int) -> float:
     """Fraction of frames from ``start`` on where ``mask`` holds."""
     return float(np.mean(mask[start:])) if start < len(mask) else float("nan")

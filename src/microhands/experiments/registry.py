@@ -143,13 +143,9 @@ def _entry_claims(
     paper's 'inside by t and afterwards')."""
     name, paper, stay_name, rule = what
     first = m.first_time(result, inside)
-    outside = np.flatnonzero(~inside)
-    if not len(outside):
-        stays = f"; so at every frame from {result.time[0]:.2f} s to the end"
-    elif outside[-1] + 1 < len(inside):
-        stays = f"; so at every frame from {result.time[outside[-1] + 1]:.2f} s to the end"
-    else:
-        stays = "; not so at the last frame"
+    stays_from = m.holds_from_s(result, inside)
+    stays = (f"; so at every frame from {stays_from:.2f} s to the end"
+             if np.isfinite(stays_from) else "; not so at the last frame")  # fmt: skip
     start = (
         int(np.searchsorted(result.time, by_s - 1e-9)) if from_deadline else int(np.argmax(inside))
     )
@@ -177,14 +173,21 @@ def _touch_by_claim(result: SimulationResult, experiment: Experiment, paper: str
     return dataclasses.replace(touch, note=touch.note + (after if touch.passed else ""))
 
 
+def _rotation_claim(name: str, paper_says: str, final: float, commanded: float,
+                    tolerance: float, note: str) -> Claim:  # fmt: skip
+    """A final angle (degrees) within ``tolerance`` of the ``commanded`` one."""
+    return Claim(name=name, paper_says=paper_says, measured=final,
+                 threshold=f"{commanded:g}° ± {tolerance:g}°",
+                 passed=bool(abs(final - commanded) <= tolerance), unit="°", note=note, op="±",
+                 limit=commanded)  # fmt: skip
+
+
 def _angle_claim(result: SimulationResult, hand: int, commanded: float, name: str) -> Claim:
     final = float(m.hand_angle_deg(result)[-1, hand])
-    tolerance = m.ANGLE_TOLERANCE_DEG
-    return Claim(name=name, paper_says="hands rotate as commanded", measured=final,
-                 threshold=f"{commanded:g}° ± {tolerance:g}°",
-                 passed=bool(abs(final - commanded) <= tolerance), unit="°",
-                 note=f"hand {hand}'s measured angle at the end", op="±",
-                 limit=commanded)  # fmt: skip
+    note = f"hand {hand}'s measured angle at the end"
+    return _rotation_claim(
+        name, "hands rotate as commanded", final, commanded, m.ANGLE_TOLERANCE_DEG, note
+    )
 
 
 def experiment1_claims(result: SimulationResult, experiment: Experiment) -> list[Claim]:
@@ -262,13 +265,10 @@ def _object_angle_claim(result: SimulationResult, hand: int, commanded: float) -
     """The object of ``hand`` turned by the hand's commanded rotation, on the object's own θ."""
     obj = int(result.hand_object[hand])
     final = float(m.object_rotation_deg(result)[-1, obj])
-    tolerance = m.OBJECT_ANGLE_TOLERANCE_DEG
-    return Claim(name=f"object {obj} rotated with its hand",
-                 paper_says="the grasped particles are rotated by rotating the micro-hands",
-                 measured=final, threshold=f"{commanded:g}° ± {tolerance:g}°",
-                 passed=bool(abs(final - commanded) <= tolerance), unit="°",
-                 note=f"object {obj}'s own angle θ at the end, from its start", op="±",
-                 limit=commanded)  # fmt: skip
+    return _rotation_claim(f"object {obj} rotated with its hand",
+                           "the grasped particles are rotated by rotating the micro-hands", final,
+                           commanded, m.OBJECT_ANGLE_TOLERANCE_DEG,
+                           f"object {obj}'s own angle θ at the end, from its start")  # fmt: skip
 
 
 def experiment3_claims(result: SimulationResult, experiment: Experiment) -> list[Claim]:

@@ -226,8 +226,8 @@ def run_sweep(
     todo = [t for t in tasks if previous.get(t.key, {}).get("status") != "done"]
     failed = 0
     if todo:
-        given = contextlib.nullcontext(client) if client is not None else None
-        opened = given or open_client(workers, scheduler, tasks[0].scenario)
+        opened = (contextlib.nullcontext(client) if client is not None
+                  else open_client(workers, scheduler, tasks[0].scenario))  # fmt: skip
         with opened as client, _progress(Console(stderr=True) if progress else None) as bar:
             from distributed import as_completed
 

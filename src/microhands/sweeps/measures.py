@@ -52,12 +52,7 @@ def _inside(result: SimulationResult) -> np.ndarray:
 
 def time_to_region_s(result: SimulationResult) -> float:
     """First time from which every object stays inside its region to the end (NaN: never)."""
-    inside = _inside(result)
-    if not inside[-1]:
-        return float("nan")
-    outside = np.flatnonzero(~inside)
-    first = outside[-1] + 1 if len(outside) else 0
-    return float(result.time[first])
+    return m.holds_from_s(result, _inside(result))
 
 
 def scenario_success(result: SimulationResult) -> float:

@@ -128,7 +128,7 @@ def save_dataset(dataset: xr.Dataset, path: Path) -> Path:
     return write_atomically(path, lambda temporary: dataset.to_netcdf(temporary, engine="h5netcdf"))
 
 
-def _point_label(dataset: xr.Dataset, plan: SweepPlan, point: int) -> str:
+def _point_label(plan: SweepPlan, point: int) -> str:
     values = plan.point_values(point)
     return ", ".join(f"{p} = {v!r}" for p, v in zip(plan.parameters, values, strict=True)) or "base"
 
@@ -224,7 +224,7 @@ def write_report(
             else {}
         )
         where = {k: int(v) for k, v in where.items()}
-        lines += [f"## {_point_label(dataset, plan, point)}", ""]
+        lines += [f"## {_point_label(plan, point)}", ""]
         if "claim" in dataset.dims:
             lines += [*claim_table(dataset, where), ""]
         if any(name != "claims" for name in plan.measures):
