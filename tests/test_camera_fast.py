@@ -93,6 +93,29 @@ def test_transmission_matches_the_reference(name: str) -> None:
     assert np.abs(reference - 1.0).max() > 0.3  # the bodies are in the picture
 
 
+def test_the_kernels_exp_is_the_c_librarys_within_one_ulp() -> None:
+    import numba
+
+    from microhands.vision import camera_kernels
+
+    @numba.njit
+    def evaluate(x, out):
+        for i in range(x.shape[0]):
+            out[i] = camera_kernels._exp(x[i])
+
+    rng = np.random.default_rng(3)
+    x = np.concatenate([-rng.uniform(0.0, 707.99, 200_000), -rng.uniform(0.0, 1.0, 50_000),
+                        [0.0, -1e-300, -np.log(2.0) / 2, -707.99]])  # fmt: skip
+    out = np.empty_like(x)
+    evaluate(x, out)
+    exact = np.exp(x)
+    assert np.max(np.abs(out - exact) / np.spacing(exact)) <= 1.0
+    below = np.array([-708.0, -709.0, -1e6, -np.inf])
+    out = np.empty_like(below)
+    evaluate(below, out)
+    np.testing.assert_array_equal(out, 0.0)  # the documented floor
+
+
 def test_the_overlap_scene_engages_the_clip() -> None:
     """The clip is part of what ``overlaps`` compares (the unblurred sum goes below 0.02)."""
     spec, beads, radius, centres, axes, angles = _scene("overlaps")

@@ -107,7 +107,17 @@ def test_a_host_too_slow_to_render_every_frame_drops_frames_and_keeps_the_clock(
         took[virtual._tick] = time.monotonic() - began  # the tick this render is for
         return image
 
+    plant, advanced = virtual._plant, []
+    step = plant.advance
+
+    def timed_advance(command, time_s):
+        began = time.monotonic()
+        report = step(command, time_s)
+        advanced.append(time.monotonic() - began)
+        return report
+
     virtual._render = slow
+    plant.advance = timed_advance
     camera = session.live.camera
     camera.start()
     began = time.monotonic()
@@ -117,11 +127,13 @@ def test_a_host_too_slow_to_render_every_frame_drops_frames_and_keeps_the_clock(
     ticks = frames[-1].index - frames[0].index
     assert ticks >= 0.8 * elapsed / period  # the clock kept (rendering each: 1/1.5 of it)
     assert virtual.unrendered_frames >= ticks / 3
-    assert virtual.worst_lateness_s < max(took.values()) + period  # a render late, not more
     # shown at its tick's instant, arrived after the slack and its render, and two hand-offs of
     # the interpreter between threads (before the render, to queue it), each up to a switch
     # interval on a busy host
     handoffs = 2 * sys.getswitchinterval()
+    # a tick starts late by at most a render and a physics step after one started in time
+    worst = RENDER_SLACK_PERIODS * period + max(took.values()) + max(advanced) - period
+    assert virtual.worst_lateness_s < worst + handoffs
     for frame in frames:
         age = frame.timestamp_s - frame.shows_s
         assert age <= RENDER_SLACK_PERIODS * period + took[frame.index] + handoffs, frame.index
@@ -545,7 +557,10 @@ def test_a_trap_jump_faster_than_the_loop_can_follow_is_cut_back(session) -> Non
     step = trap_step_limit_um(live, LiveSpec(duration_s=0.5))
     assert step == pytest.approx(0.5)  # 3.0 µm from the escape speed, 0.5 from the 1 µm margin
     start = session.virtual.trap_command_fov_um.copy()
-    record = run_live(live, _JumpController(), LiveSpec(duration_s=0.6))
+    # 12 commands sent in time reach 6 µm: 0.06 s at 210 frames/s, but a slow host sends few
+    # (measured on one with 4 ms renders: 2 of 33 processed frames in time in 0.6 s); 2 s
+    # gives such a host the time to send the 12
+    record = run_live(live, _JumpController(), LiveSpec(duration_s=2.0))
     assert record.stop_reason == ""
     # the first command sent moved each trap by one step, not 6 µm; later ones caught up
     first_sent = next(c for c, late in zip(record.command, record.missed, strict=True) if not late)

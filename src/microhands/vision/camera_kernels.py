@@ -13,8 +13,8 @@ against. Only the arithmetic is reorganised:
 * **Same functions, cheaper forms.** ``0.5 (1 ∓ tanh z) = 1 / (1 + e^{±2z})``; the harmonics
   ``cos kφ`` of the polar angle come from double-angle recurrences of ``(u, v) / r`` instead of
   ``arctan2`` and ``cos``; the texture ``cos(k·(u, v) + p)`` and the bead's Gaussian spot are
-  split into a factor per column and one per row; ``exp`` is :func:`_exp` (table and
-  polynomial, within one unit in the last place of the C library's, and vectorisable). The
+  split into a factor per column and one per row; ``exp`` is :func:`_exp` (a polynomial,
+  within one unit in the last place of the C library's, and vectorisable). The
   noise-free image agrees with the reference to ~1e-14.
 
 The transmission kernel and its helpers (bead, object, the two blurs) stay one module of ~600
@@ -66,32 +66,42 @@ def _as_float64(typingctx: Any, bits: Any) -> tuple[Any, Any]:
 
 # -- exp and the logistic function -------------------------------------------------------------
 
-_EXP_STEPS = 64  # 2^(j/64) table
-_EXP_TABLE = np.array([2.0 ** (j / _EXP_STEPS) for j in range(_EXP_STEPS)])
-_EXP_SCALE = 1.4426950408889634 * _EXP_STEPS  # 64 / ln 2
-_LN2_HI = 6.93147180369123816490e-01 / _EXP_STEPS  # ln 2 / 64 in two parts (Cody and Waite)
-_LN2_LO = 1.90821492927058770002e-10 / _EXP_STEPS
+_LOG2E = 1.4426950408889634  # 1 / ln 2
+_LN2_HI = 6.93147180369123816490e-01  # ln 2 in two parts (Cody and Waite)
+_LN2_LO = 1.90821492927058770002e-10
 _EXP_FLOOR = -708.0  # below: 0 (e^-708 = 3e-308; the reference's subnormals are irrelevant here)
+_C2, _C3, _C4, _C5, _C6, _C7, _C8, _C9, _C10, _C11, _C12, _C13 = (
+    1.0 / math.factorial(n) for n in range(2, 14)
+)  # Taylor coefficients 1/n!
 
 
 @numba.njit(cache=True, inline="always", fastmath={"contract"}, error_model="numpy")
 def _exp(x: float) -> float:
     """``e^x`` for ``x ≤ 0`` (within 1 ulp of the C library's), 0 below -708.
 
-    ``x = (64 m + j) ln2/64 + r`` with ``|r| ≤ ln2/128``: ``e^x = 2^m 2^(j/64) e^r``, e^r by its
-    Taylor polynomial of degree 5 (truncation error 4e-17). No calls, so loops vectorise.
+    ``x = m ln 2 + r`` with ``|r| ≤ ln2/2``: ``e^x = 2^m e^r``, e^r by its Taylor polynomial of
+    degree 13 (truncation error 4e-18 relative). No table and no calls, so the loops that use it
+    compile to vector instructions (a table lookup would need a gather, which the compiler does
+    not emit for this CPU class).
     """
     y = max(x, _EXP_FLOOR)
-    k = math.floor(y * _EXP_SCALE + 0.5)
+    k = math.floor(y * _LOG2E + 0.5)
     r = (y - k * _LN2_HI) - k * _LN2_LO
-    p = 1.0 / 120.0
-    p = p * r + 1.0 / 24.0
-    p = p * r + 1.0 / 6.0
-    p = p * r + 0.5
+    p = _C13
+    p = p * r + _C12
+    p = p * r + _C11
+    p = p * r + _C10
+    p = p * r + _C9
+    p = p * r + _C8
+    p = p * r + _C7
+    p = p * r + _C6
+    p = p * r + _C5
+    p = p * r + _C4
+    p = p * r + _C3
+    p = p * r + _C2
     p = p * r + 1.0
-    p = p * r
-    t = _EXP_TABLE[k & (_EXP_STEPS - 1)]
-    value = (t + t * p) * _as_float64(((k >> 6) + 1023) << 52)
+    p = p * r + 1.0
+    value = p * _as_float64((numba.int64(k) + 1023) << 52)
     return value if x > _EXP_FLOOR else 0.0
 
 
