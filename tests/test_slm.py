@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from scipy import ndimage
 
 from microhands.rig.devices import DeviceError, TrapDevice
 from microhands.rig.slm import (
@@ -101,14 +102,53 @@ def test_a_trap_gain_sets_each_traps_stiffness_in_the_simulator() -> None:
     assert np.sqrt(np.mean(off[:, 0] ** 2)) > 10 * np.sqrt(np.mean(off[:, 1:] ** 2))
 
 
-def test_the_hologram_gain_is_each_traps_share_of_the_light() -> None:
-    from microhands.rig.slm import hologram_gain
+def test_the_hologram_light_is_each_traps_share_and_its_ghosts() -> None:
+    from microhands.rig.slm import GHOSTS_FROM, hologram_light
 
-    gain = hologram_gain(SLMSpec(pixels=256, farfield_px_per_um=((1.5, 0.0), (0.0, 1.5))))
+    spec = SLMSpec(pixels=256, farfield_px_per_um=((1.5, 0.0), (0.0, 1.5)))
     q = np.array([[5.0, 5.0], [15.0, 8.0], [25.0, 12.0], [35.0, 30.0]])
-    g = gain(q)
-    assert g.shape == (4,) and g.mean() == pytest.approx(1.0)
-    assert np.all(np.abs(g - 1) < 0.2)
+    light = hologram_light(spec)(q)
+    assert light.gain.shape == (4,) and light.gain.mean() == pytest.approx(1.0)
+    assert np.all(np.abs(light.gain - 1) < 0.2)
+    # ghosts: as strong as stated, none on a trap or the zero order, each at a far-field peak
+    assert len(light.ghost_gain) > 0 and np.all(light.ghost_gain >= GHOSTS_FROM)
+    gap = np.linalg.norm(light.ghost_fov_um[:, None] - np.vstack([q, spec.zero_order_fov_um]),
+                         axis=2)  # fmt: skip
+    assert gap.min() > 3 / 1.5  # beyond the excluded 3 far-field px (1.5 px per µm)
+    device = SLMTrapDevice(spec, lambda phase: None)
+    device.set_positions(q)
+    intensity = device.far_field_intensity()
+    uv = np.rint(device.farfield_px(light.ghost_fov_um)).astype(int) % spec.pixels
+    local_max = ndimage.maximum_filter(intensity, size=3, mode="wrap")
+    assert np.all(intensity[uv[:, 1], uv[:, 0]] == local_max[uv[:, 1], uv[:, 0]])
+    assert hologram_light(spec, ghosts_from=None)(q).ghost_gain.size == 0
+
+
+def test_a_ghost_spot_pulls_a_bead_in_the_contact_plant() -> None:
+    """A bead of no trap next to a ghost well of 1 pN/µm is drawn in and held there (the well
+    is 1 pN/µm × w² deep, 1500 kT); without the ghost it diffuses."""
+    from microhands.config import SimulationSetup, TimingSpec
+    from microhands.control.simple import HoldController
+    from microhands.physics.layout import FingertipSpec, Layout
+    from microhands.physics.parameters import RigSpec
+    from microhands.physics.plant import TrapLight
+    from microhands.simulator import simulate
+
+    tips = (FingertipSpec(position_um=(20.0, 18.0)), FingertipSpec(position_um=(31.0, 18.0)))
+    setup = SimulationSetup(rig=RigSpec(), layout=Layout(fingertips=tips),
+                            timing=TimingSpec(duration_s=2.0), seed=3)  # fmt: skip
+    z0 = np.asarray(setup.rig.stage.initial_position_um)
+    ghost = np.array([[32.0, 18.0]]) - z0  # FOV frame, 1 µm from bead 1
+
+    def light(q):
+        return TrapLight(gain=np.array([1.0, 0.0]), ghost_fov_um=ghost,
+                         ghost_gain=np.array([0.05]))  # fmt: skip
+
+    pulled = simulate(setup, HoldController(), trap_gain=light)
+    free = simulate(setup, HoldController(), trap_gain=lambda q: np.array([1.0, 0.0]))
+    z = pulled["z"][-1]
+    assert np.linalg.norm(pulled["y"][-1, 1] - z - ghost[0]) < 0.2  # in the well (kT/κ: 0.064 µm)
+    assert np.linalg.norm(free["y"][-1, 1] - free["z"][-1] - ghost[0]) > 0.3
 
 
 def test_the_hologram_reaches_a_micromanager_slm_device() -> None:

@@ -115,8 +115,34 @@ def test_an_aod_is_set_up_from_its_camera_trap_calibration() -> None:
     np.testing.assert_allclose(device.frequencies_MHz(um), mhz, atol=1e-9)
 
 
-def test_a_cycle_too_slow_for_the_averaged_model_is_refused() -> None:
-    setup = load_experiment("exp1").to_setup()
-    time_shared_setup(setup, 0.8, 10e-6)  # 80 µs: ripple × 1.0004, accepted
-    with pytest.raises(ValueError, match=r"dwell"):
-        time_shared_setup(setup, 0.8, 1e-3)  # an 8 ms cycle: ripple well above 1 %
+def test_a_trap_lit_in_turn_is_lit_for_its_dwell_in_every_cycle() -> None:
+    from microhands.physics.contact_plant import _lit_until
+
+    n, dwell = 4, 0.5e-3
+    for slot in range(n):
+        assert _lit_until(0.0, slot, n, dwell) == 0.0
+        assert _lit_until(slot * dwell, slot, n, dwell) == pytest.approx(0.0, abs=1e-15)
+        assert _lit_until((slot + 0.5) * dwell, slot, n, dwell) == pytest.approx(0.5 * dwell)
+        assert _lit_until(7 * n * dwell, slot, n, dwell) == pytest.approx(7 * dwell)
+    t = 0.01234
+    assert sum(_lit_until(t, i, n, dwell) for i in range(n)) == pytest.approx(t)  # one beam
+
+
+def test_a_slow_cycle_shows_its_ripple_in_the_plant() -> None:
+    """Four beads, one beam of 0.4 W dwelling 0.5 ms on each (lit relaxation 0.53 ms): the
+    variance is the lit/dark cycle's, 21 % above the time-averaged trap's at the phases
+    sampled. 5 s × 4 beads × 2 axes at 1 kHz give the variance to ~1.5 % (1 sd; the samples
+    are ~2 per averaged relaxation time): 5 % is 3 sd."""
+    from microhands.experiments.physics_checks import time_shared_trap_check
+
+    check, averaged = time_shared_trap_check(duration_s=5.0)
+    assert abs(check.relative_error) < 0.05, check
+    assert check.measured / averaged > 1.12, (check, averaged)  # the averaged model would fail
+
+
+def test_a_fast_cycle_is_the_time_averaged_trap_in_the_plant() -> None:
+    from microhands.experiments.physics_checks import time_shared_trap_check
+
+    check, averaged = time_shared_trap_check(dwell_s=10e-6, duration_s=5.0)
+    assert check.expected / averaged == pytest.approx(1.0, abs=1e-3)  # ripple × 1.0001
+    assert abs(check.measured / averaged - 1.0) < 0.05, (check, averaged)

@@ -23,7 +23,7 @@ from microhands.interface import AdaptiveController, Command, Controller, RigDes
 from microhands.interrupts import raise_if_pending
 from microhands.lyapunov import lyapunov_parts
 from microhands.physics.contact_plant import ContactPlant
-from microhands.physics.plant import FrameReport, Plant
+from microhands.physics.plant import FrameReport, Plant, TrapLight
 from microhands.physics.rigid_plant import RigidGraspPlant
 from microhands.storage.events import MAX_EVENTS, Event, cap_events
 from microhands.storage.result import SimulationResult, describe
@@ -124,6 +124,24 @@ class _Recorder:
             self.telemetry[name][row] = value
 
 
+def _apply_trap_light(
+    plant: Plant, light: FloatArray | TrapLight, nominal_stiffness: FloatArray
+) -> None:
+    """Set the plant's trap stiffnesses (and ghost spots) for the next frame."""
+    gain = light.gain if isinstance(light, TrapLight) else light
+    n_tips = nominal_stiffness.shape[0]
+    plant.stiffness_pN_per_um = nominal_stiffness * np.asarray(gain, dtype=float).reshape(n_tips)
+    if not isinstance(light, TrapLight):
+        return
+    mean = float(nominal_stiffness.mean()) if n_tips else 0.0
+    ghost_stiffness = mean * np.asarray(light.ghost_gain, dtype=float)
+    if isinstance(plant, ContactPlant):
+        plant.set_ghost_traps(light.ghost_fov_um, ghost_stiffness)
+    elif ghost_stiffness.size:
+        raise SimulationError("ghost spots act on beads in the contact plant only; this run "
+                              "uses the rigid-grasp plant")  # fmt: skip
+
+
 def simulate(
     setup: SimulationSetup,
     controller: Controller,
@@ -131,7 +149,7 @@ def simulate(
     progress: bool = False,
     scenario_text: str | None = None,
     measurement_model: MeasurementModel | None = None,
-    trap_gain: Callable[[FloatArray], FloatArray] | None = None,
+    trap_gain: Callable[[FloatArray], FloatArray | TrapLight] | None = None,
 ) -> SimulationResult:
     """Run a closed loop and record it.
 
@@ -151,6 +169,8 @@ def simulate(
         A trap device whose spots differ in strength: given each frame's commanded trap
         positions (F, 2, FOV frame), each trap's stiffness over its nominal one, (F,) (an SLM
         hologram's far field: :mod:`microhands.rig.slm`); applied to the plant for that frame.
+        A :class:`~microhands.physics.plant.TrapLight` also gives the frame's ghost spots,
+        wells pulling every bead (the contact plant only).
 
     Returns
     -------
@@ -207,8 +227,8 @@ def simulate(
                 "q_actual": plant.trap_fov_um(),
             }
             if trap_gain is not None:
-                gain = np.asarray(trap_gain(command.trap_position_fov_um), dtype=float)
-                plant.stiffness_pN_per_um = nominal_stiffness * gain.reshape(n_tips)
+                _apply_trap_light(plant, trap_gain(command.trap_position_fov_um),
+                                  nominal_stiffness)  # fmt: skip
             report = plant.advance(command, time_s)
             n_events += len(report.events)
             if len(events) <= MAX_EVENTS:

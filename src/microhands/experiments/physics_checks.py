@@ -113,6 +113,59 @@ def trapped_bead_checks(
     return variance, corner_check
 
 
+def time_shared_trap_check(
+    rig: RigSpec | None = None,
+    *,
+    beam_power_W: float = 0.4,
+    dwell_s: float = 0.5e-3,
+    n_beads: int = 4,
+    seed: int = 11,
+    duration_s: float = 20.0,
+    sample_rate_Hz: float = 1000.0,
+) -> tuple[Check, float]:
+    """Positional variance of beads in traps time-shared by one beam, against the exact
+    stationary variance of the lit/dark cycle at the instants sampled.
+
+    ``n_beads`` beads, 12 µm apart, in fixed traps lit in turn for ``dwell_s`` each by a beam of
+    ``beam_power_W`` (``rig/aod.py: time_shared_setup``); sampled at ``sample_rate_Hz`` after
+    0.5 s. The expected value averages
+    :func:`~microhands.physics.time_sharing.ripple_variance_um2` over each bead's cycle phase
+    at each sample. Also returns the time-averaged trap's kT/(κ_b/N), the model without ripple.
+    The defaults (80 pN/µm lit, a 2 ms cycle against the 0.53 ms lit relaxation time) make the
+    ripple raise the variance by 16 % over the cycle, by 21 % at the phases a 1 kHz camera
+    samples (the lit window's start and middle).
+    """
+    from microhands.physics.time_sharing import ripple_variance_um2
+    from microhands.rig.aod import time_shared_setup
+
+    rig = rig or RigSpec()
+    if not rig.brownian:
+        raise ValueError("time-shared trap check needs Brownian motion on")
+    start = np.array([(6.0 + 12.0 * (i % 3), 9.0 + 18.0 * (i // 3)) for i in range(n_beads)])
+    layout = Layout(fingertips=tuple(FingertipSpec(position_um=tuple(p)) for p in start))
+    timing = TimingSpec(duration_s=duration_s, control_rate_Hz=sample_rate_Hz)
+    setup = time_shared_setup(SimulationSetup(rig=rig, layout=layout, timing=timing, seed=seed),
+                              beam_power_W, dwell_s)  # fmt: skip
+    result = simulate(setup, HoldController())
+    settled = round(0.5 * sample_rate_Hz)
+    displacement = (result["y"] - start[None])[settled:]  # (samples, beads, 2)
+    t = np.asarray(result.time)[settled:]
+    beam = beam_power_W * rig.trap.stiffness_per_power_pN_per_um_per_W
+    gamma, kT = rig.bead.drag_pN_s_per_um(rig.medium), rig.medium.kT_pN_um
+    cycle = n_beads * dwell_s
+    expected = np.mean([
+        ripple_variance_um2(t - i * dwell_s, beam, gamma, kT, cycle, 1.0 / n_beads).mean()
+        for i in range(n_beads)
+    ])  # fmt: skip
+    check = Check(
+        name="time-shared trap ⟨Δx²⟩ (lit/dark cycle)",
+        measured=float((displacement**2).mean()),
+        expected=float(expected),
+        unit="µm²",
+    )
+    return check, kT * n_beads / beam
+
+
 def free_diffusion_checks(
     rig: RigSpec | None = None,
     *,

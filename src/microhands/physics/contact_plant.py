@@ -4,7 +4,10 @@ Per substep Δt (Euler–Maruyama):
 
 1. every bead moves by ``Δt F_trap/γ_b`` with the force of its trap
    (:class:`~microhands.physics.parameters.TrapSpec`), which sits at ``q + z``, ``z`` the stage
-   position of that substep;
+   position of that substep; traps time-shared by one beam (``TrapSpec.time_shared_dwell_s``)
+   pull with N times their average stiffness for the part ``τ_lit`` of the substep their
+   window of the cycle covers, ``τ_lit F_trap/γ_b`` (the averaged trap when the substep spans
+   many cycles, the ripple resolved when it is shorter than a dwell: :data:`RESOLVE_RIPPLE_ABOVE`);
 2. with Brownian motion on, every body gets the thermal kick ``√(2 kT Δt/γ) ξ`` per axis of
    its body frame (beads isotropic; objects with their anisotropic and rotational drag);
 3. overlaps are removed by equal and opposite contact impulses
@@ -39,6 +42,7 @@ from microhands.physics.layout import NO_HAND, Layout
 from microhands.physics.neighbours import pairs_with_gap_below
 from microhands.physics.parameters import RigSpec
 from microhands.physics.plant import FrameReport, substeps_per_frame
+from microhands.physics.time_sharing import ripple_variance_ratio
 from microhands.storage.events import Event
 
 FloatArray = NDArray[np.float64]
@@ -51,13 +55,28 @@ CONTACT_END_GAP_um = 0.1
 """A pair in contact is reported apart when its gap opens beyond this."""
 MAX_CONTACT_SWEEPS = 200
 """Cap on Gauss–Seidel sweeps of the contact solver per substep."""
+RESOLVE_RIPPLE_ABOVE = 1e-3
+"""Time-shared traps: a ripple raising the positional variance by more than this share makes the
+substeps resolve the lit relaxation γ/(N κ) instead of the averaged γ/κ (a faster cycle is the
+averaged trap to within it, and the force integrated over each substep's lit part holds it)."""
 PREFETCH_KICKS_FROM = 20_000
 """Thermal-noise numbers per frame from which the next frame's are drawn on a second thread."""
+
+
+@numba.njit(cache=True, inline="always")
+def _lit_until(t: float, slot: int, n_slots: int, dwell: float) -> float:
+    """Time trap ``slot`` of a beam cycling over ``n_slots`` with ``dwell`` has been lit in
+    [0, t): whole cycles, then the part of its window [slot·dwell, (slot + 1)·dwell) passed."""
+    cycle = n_slots * dwell
+    cycles = math.floor(t / cycle)
+    into = t - cycles * cycle - slot * dwell
+    return cycles * dwell + min(max(into, 0.0), dwell)
 
 
 @numba.njit(cache=True, nogil=True)
 def _advance_substeps(
     start: int,
+    t0: float,
     dt: float,
     position: FloatArray,
     angle: FloatArray,
@@ -66,8 +85,11 @@ def _advance_substeps(
     trap_node_fov: FloatArray,
     stage_middle: FloatArray,
     stiffness: FloatArray,
+    dwell: float,
     trap_width: FloatArray,
     gaussian: bool,
+    ghost_fov: FloatArray,
+    ghost_stiffness: FloatArray,
     brownian: bool,
     kicks: FloatArray,
     kick_std: FloatArray,
@@ -82,20 +104,37 @@ def _advance_substeps(
 
     Over substep s the traps sit at their FOV position at the substep's start,
     ``trap_node_fov[2 s]``, carried by the stage position at its middle, ``stage_middle[s]``.
+    ``stiffness`` is each trap's while lit; with ``dwell`` > 0 the traps are time-shared (trap
+    i lit in [i dwell, (i + 1) dwell) of each cycle, t0 the frame's start) and the force
+    acts for the lit part of each substep.
     """
     n_sub = stage_middle.shape[0]
     n_tips = trap_node_fov.shape[1]
     n_bodies = position.shape[0]
     worst = -math.inf
     for s in range(start, n_sub):
+        t_start, t_end = t0 + s * dt, t0 + (s + 1) * dt
         for i in range(n_tips):
             dx = (trap_node_fov[2 * s, i, 0] + stage_middle[s, 0]) - position[i, 0]
             dy = (trap_node_fov[2 * s, i, 1] + stage_middle[s, 1]) - position[i, 1]
-            gain = stiffness[i] * mobility[i, 0] * dt
+            if dwell > 0.0:
+                lit = _lit_until(t_end, i, n_tips, dwell) - _lit_until(t_start, i, n_tips, dwell)
+                gain = stiffness[i] * mobility[i, 0] * lit
+            else:
+                gain = stiffness[i] * mobility[i, 0] * dt
             if gaussian:
                 gain *= math.exp(-0.5 * (dx * dx + dy * dy) / (trap_width[i] * trap_width[i]))
             position[i, 0] += gain * dx
             position[i, 1] += gain * dy
+        for g in range(ghost_fov.shape[0]):  # stray spots: Gaussian wells acting on every bead
+            for i in range(n_tips):
+                dx = (ghost_fov[g, 0] + stage_middle[s, 0]) - position[i, 0]
+                dy = (ghost_fov[g, 1] + stage_middle[s, 1]) - position[i, 1]
+                w2 = trap_width[i] * trap_width[i]
+                gain = ghost_stiffness[g] * mobility[i, 0] * dt
+                gain *= math.exp(-0.5 * (dx * dx + dy * dy) / w2)
+                position[i, 0] += gain * dx
+                position[i, 1] += gain * dy
         if brownian:
             for b in range(n_bodies):
                 ex = kick_std[b, 0] * kicks[s, b, 0]
@@ -229,8 +268,20 @@ class ContactPlant:
         ).copy()
         self.angle_rad = np.concatenate([np.zeros(n_tips), layout.object_angle_rad])
 
+        dwell = rig.trap.time_shared_dwell_s
+        self._dwell_s = 0.0 if dwell is None or n_tips == 0 else float(dwell)
+        # lit, a time-shared trap pulls with N times its average (its duty is 1/N)
+        shared = n_tips if self._dwell_s > 0 else 1
+        self._traps_sharing = shared
+        self._ghost_fov_um, self._ghost_stiffness = np.zeros((0, 2)), np.zeros(0)
         finite = self.stiffness_pN_per_um > 0
-        shortest = bead_drag / self.stiffness_pN_per_um[finite].max() if finite.any() else math.inf
+        stiffest = self.stiffness_pN_per_um[finite].max() if finite.any() else 0.0
+        if self._dwell_s > 0 and stiffest > 0:
+            ripple = ripple_variance_ratio(stiffest * shared, bead_drag, medium.kT_pN_um,
+                                           self._dwell_s * shared, 1.0 / shared)  # fmt: skip
+            if ripple > 1.0 + RESOLVE_RIPPLE_ABOVE:  # a slow cycle: resolve the lit relaxation
+                stiffest *= shared
+        shortest = bead_drag / stiffest if stiffest > 0 else math.inf
         self.n_substeps = substeps_per_frame(frame_s, shortest, fixed=substeps)
         self._dt = frame_s / self.n_substeps
         self._kick_std = np.sqrt(2.0 * medium.kT_pN_um * self._mobility * self._dt)
@@ -263,6 +314,20 @@ class ContactPlant:
     def trap_fov_um(self) -> FloatArray:
         """Actual trap centres in the FOV frame, (F, 2)."""
         return self._actuators.trap_fov_um.copy()
+
+    def set_ghost_traps(self, fov_um: FloatArray, stiffness_pN_per_um: FloatArray) -> None:
+        """Stray spots of light (an SLM's ghosts) for the next frames: Gaussian wells of the
+        traps' width at ``fov_um`` (G, 2, FOV frame, carried by the stage) with these
+        stiffnesses (G,), pulling every bead; an empty array removes them."""
+        where = np.ascontiguousarray(np.asarray(fov_um, dtype=float).reshape(-1, 2))
+        stiffness = np.ascontiguousarray(np.asarray(stiffness_pN_per_um, dtype=float).ravel())
+        if stiffness.shape[0] != where.shape[0]:
+            raise ValueError(f"ghost traps: {where.shape[0]} positions, {stiffness.shape[0]} "
+                             "stiffnesses")  # fmt: skip
+        if not (np.all(np.isfinite(where)) and np.all(np.isfinite(stiffness))
+                and np.all(stiffness >= 0)):  # fmt: skip
+            raise ValueError("ghost traps: positions and stiffnesses must be finite, ≥ 0")
+        self._ghost_fov_um, self._ghost_stiffness = where, stiffness
 
     def _thermal_kicks(self, n_bodies: int) -> FloatArray:
         """This frame's standard normal numbers, (n_substeps, bodies, 3) (empty without noise).
@@ -301,14 +366,16 @@ class ContactPlant:
         max_distance = np.zeros(self.n_fingertips)
         worst = -math.inf
         done = 0
+        # the average stiffness may be changed between frames (an SLM's uneven spots)
+        lit_stiffness = self.stiffness_pN_per_um * self._traps_sharing
         while done < self.n_substeps:
             if done > 0:
                 self._pairs = self._candidate_pairs()
             done, left = _advance_substeps(
-                done, self._dt, self.position_um, self.angle_rad, self._semi_axes, self._mobility,
-                actuation.trap_node_fov_um, stage_middle, self.stiffness_pN_per_um,
-                self._trap_width,
-                self._gaussian, self._brownian, kicks, self._kick_std, self._pairs,
+                done, time_s, self._dt, self.position_um, self.angle_rad, self._semi_axes,
+                self._mobility, actuation.trap_node_fov_um, stage_middle, lit_stiffness,
+                self._dwell_s, self._trap_width, self._gaussian, self._ghost_fov_um,
+                self._ghost_stiffness, self._brownian, kicks, self._kick_std, self._pairs,
                 self.position_um.copy(), 0.5 * VERLET_SKIN_um, self._tolerance, impulse,
                 max_distance,
             )  # fmt: skip

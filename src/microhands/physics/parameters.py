@@ -119,6 +119,13 @@ class TrapSpec:
     escape_distance_factor
         A bead is recorded as escaped when its distance to its trap exceeds this many bead radii
         (default 2: the restoring force has fallen to 45 % of its peak and keeps falling).
+    time_shared_dwell_s
+        ``None`` (default): every trap is lit all the time. A time: the traps are one beam
+        time-shared (an AOD) that dwells this long on each fingertip's trap in index order, so
+        trap i of N is lit during ``[i t_d, (i + 1) t_d)`` of every cycle ``N t_d``, with N times
+        its fingertip's stiffness (which is the time average). The contact plant integrates the
+        force over the lit part of each substep, so a cycle slow against the lit relaxation
+        time shows its ripple (:mod:`microhands.physics.time_sharing`).
     """
 
     power_W: float = 0.1
@@ -126,6 +133,12 @@ class TrapSpec:
     profile: TrapProfile = "gaussian"
     speed_limit_um_s: float | None = None
     escape_distance_factor: float = 2.0
+    time_shared_dwell_s: float | None = None
+
+    def __post_init__(self) -> None:
+        dwell = self.time_shared_dwell_s
+        if dwell is not None and not (math.isfinite(dwell) and dwell > 0):
+            raise ValueError(f"time_shared_dwell_s must be finite and > 0 s (got {dwell})")
 
     @property
     def stiffness_pN_per_um(self) -> float:

@@ -79,6 +79,26 @@ class FrameReport:
     events: list[Event]
 
 
+@dataclass(frozen=True, kw_only=True, slots=True)
+class TrapLight:
+    """What a trap device with uneven light makes of a pattern, for one frame.
+
+    Attributes
+    ----------
+    gain
+        Each trap's stiffness over its nominal one, (F,) (its share of the light).
+    ghost_fov_um
+        Spots of stray light strong enough to act on a bead (an SLM hologram's ghosts), FOV
+        frame, (G, 2); they move with the stage as the traps do.
+    ghost_gain
+        Each ghost's stiffness over the nominal trap's, (G,).
+    """
+
+    gain: FloatArray
+    ghost_fov_um: FloatArray
+    ghost_gain: FloatArray
+
+
 class Plant(Protocol):
     """A simulated rig."""
 

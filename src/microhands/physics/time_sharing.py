@@ -43,6 +43,22 @@ def time_shared_stiffness(beam_stiffness_pN_per_um: float, dwell_s: ArrayLike) -
     return beam_stiffness_pN_per_um * duty_cycles(dwell_s)
 
 
+def _cycle_variances(
+    beam_stiffness_pN_per_um: float, drag_pN_s_per_um: float, kT_pN_um: float, cycle_s: float,
+    duty: float,
+) -> tuple[float, float, float, float, float]:  # fmt: skip
+    """(ω, D, t_on, kT/κ_b, v₀) of the stationary cycle (module notes)."""
+    if not (0 < duty <= 1 and cycle_s >= 0):
+        raise ValueError(f"duty in (0, 1] and cycle ≥ 0 needed (got {duty}, {cycle_s})")
+    omega = beam_stiffness_pN_per_um / drag_pN_s_per_um
+    diffusion = kT_pN_um / drag_pN_s_per_um
+    t_on, t_off = duty * cycle_s, (1 - duty) * cycle_s
+    lit_equilibrium = kT_pN_um / beam_stiffness_pN_per_um
+    relax = -math.expm1(-2 * omega * t_on)  # 1 − e^{−2ω t_on}
+    v0 = lit_equilibrium + 2 * diffusion * t_off / relax if relax > 0 else math.inf
+    return omega, diffusion, t_on, lit_equilibrium, v0
+
+
 def ripple_variance_ratio(
     beam_stiffness_pN_per_um: float,
     drag_pN_s_per_um: float,
@@ -52,19 +68,35 @@ def ripple_variance_ratio(
 ) -> float:
     """The cycle-averaged positional variance of a time-shared trap over that of the
     time-averaged trap κ_b d (see the module notes); 1 + O((ω T_c)²)."""
-    if not (0 < duty <= 1 and cycle_s >= 0):
-        raise ValueError(f"duty in (0, 1] and cycle ≥ 0 needed (got {duty}, {cycle_s})")
-    kappa, gamma = beam_stiffness_pN_per_um, drag_pN_s_per_um
-    omega, diffusion = kappa / gamma, kT_pN_um / gamma
-    t_on, t_off = duty * cycle_s, (1 - duty) * cycle_s
-    lit_equilibrium = kT_pN_um / kappa
-    averaged = kT_pN_um / (kappa * duty)
+    omega, diffusion, t_on, lit_equilibrium, v0 = _cycle_variances(
+        beam_stiffness_pN_per_um, drag_pN_s_per_um, kT_pN_um, cycle_s, duty
+    )
+    t_off = cycle_s - t_on
+    averaged = kT_pN_um / (beam_stiffness_pN_per_um * duty)
     x = 2 * omega * t_on
     if x < 1e-9:  # a vanishing cycle: the averaged trap itself
         return 1.0
-    relax = -math.expm1(-x)  # 1 − e^{−2ω t_on}
-    v0 = (lit_equilibrium * relax + 2 * diffusion * t_off) / relax
+    relax = -math.expm1(-x)
     v1 = v0 - 2 * diffusion * t_off
     lit_mean = lit_equilibrium + (v0 - lit_equilibrium) * relax / x
     dark_mean = v1 + diffusion * t_off
     return (duty * lit_mean + (1 - duty) * dark_mean) / averaged
+
+
+def ripple_variance_um2(
+    phase_s: ArrayLike,
+    beam_stiffness_pN_per_um: float,
+    drag_pN_s_per_um: float,
+    kT_pN_um: float,
+    cycle_s: float,
+    duty: float,
+) -> FloatArray:
+    """The stationary positional variance along one axis at ``phase_s`` into the cycle (0: the
+    trap lights up): ``kT/κ_b + (v₀ − kT/κ_b) e^{−2ω t}`` while lit, ``v₁ + 2D(t − t_on)``
+    dark. Its average over the cycle is :func:`ripple_variance_ratio` × kT/(κ_b d)."""
+    omega, diffusion, t_on, lit_equilibrium, v0 = _cycle_variances(
+        beam_stiffness_pN_per_um, drag_pN_s_per_um, kT_pN_um, cycle_s, duty
+    )
+    t = np.mod(np.asarray(phase_s, dtype=float), cycle_s) if cycle_s > 0 else np.zeros(1)
+    lit = lit_equilibrium + (v0 - lit_equilibrium) * np.exp(-2 * omega * np.minimum(t, t_on))
+    return np.where(t < t_on, lit, lit + 2 * diffusion * (t - t_on))

@@ -12,9 +12,10 @@ coordinates = frequencies against camera pixels, then express per FOV µm). The 
 traps in turn, dwelling ``dwell_s`` on each: one cycle is N × dwell, the pattern can change
 once a cycle (the device's update rate 1/cycle and latency one cycle), and trap i is lit a
 fraction d_i of the time, so it holds with the time-averaged stiffness κ_b d_i
-(:mod:`microhands.physics.time_sharing`). A frequency outside the deflectors' band is a
-position the device cannot reach: :class:`~microhands.rig.devices.DeviceError`, before
-anything is sent.
+(:mod:`microhands.physics.time_sharing`), with a ripple where the cycle is slow against the lit
+relaxation time γ/κ_b (simulated by the contact plant: :func:`time_shared_setup`). A
+frequency outside the deflectors' band is a position the device cannot reach:
+:class:`~microhands.rig.devices.DeviceError`, before anything is sent.
 """
 
 from __future__ import annotations
@@ -35,8 +36,6 @@ if TYPE_CHECKING:
     from microhands.calibration.affine import TrapCalibration
 
 FloatArray = NDArray[np.float64]
-MAX_RIPPLE = 0.01
-"""The largest positional-variance increase from the ripple that the averaged model accepts."""
 
 
 @dataclass(frozen=True, kw_only=True, slots=True)
@@ -179,13 +178,11 @@ def time_shared_setup(
     setup: SimulationSetup, beam_power_W: float, dwell_s: float
 ) -> SimulationSetup:
     """``setup`` with its fingertips' traps time-shared by one beam of ``beam_power_W``, equal
-    dwells: each trap's power (so its stiffness) the beam's times its duty 1/N.
-
-    The plant then models each trap by its time-averaged stiffness. That holds while the cycle
-    is fast against the lit relaxation time; where the ripple would raise a bead's positional
-    variance by more than :data:`MAX_RIPPLE` (:func:`~microhands.physics.time_sharing.
-    ripple_variance_ratio`), the set-up is refused, naming the dwell, rather than simulated
-    with a model that does not hold."""
+    dwells ``dwell_s`` in fingertip order: each trap's power (so its time-averaged stiffness)
+    the beam's times its duty 1/N, and the rig's ``trap.time_shared_dwell_s`` set, so the
+    contact plant lights each trap only in its window of the cycle. Where the cycle is slow
+    against the lit relaxation time the beads' positions breathe with it (the ripple,
+    :func:`ripple_of`); the plant simulates it."""
     import dataclasses
 
     layout = setup.layout
@@ -193,17 +190,23 @@ def time_shared_setup(
     if not (math.isfinite(beam_power_W) and beam_power_W > 0):
         raise ValueError(f"AOD: beam power must be > 0 W (got {beam_power_W})")
     duty = duty_cycles(np.full(n, dwell_s))
-    rig = setup.rig
-    beam_stiffness = beam_power_W * rig.trap.stiffness_per_power_pN_per_um_per_W
-    gamma = rig.bead.drag_pN_s_per_um(rig.medium)
-    cycle = n * dwell_s
-    ratio = ripple_variance_ratio(beam_stiffness, gamma, rig.medium.kT_pN_um, cycle,
-                                  float(duty[0]))  # fmt: skip
-    if ratio > 1 + MAX_RIPPLE:
-        relax_ms = 1e3 * gamma / beam_stiffness
-        raise ValueError(f"AOD: a {1e6 * cycle:g} µs cycle over {n} traps is slow against the "
-                         f"lit relaxation time {relax_ms:.3g} ms: the ripple raises the variance "
-                         f"× {ratio:.3f}; shorten the dwell")  # fmt: skip
     tips = tuple(dataclasses.replace(t, trap_power_W=float(beam_power_W * d))
                  for t, d in zip(layout.fingertips, duty, strict=True))  # fmt: skip
-    return dataclasses.replace(setup, layout=dataclasses.replace(layout, fingertips=tips))
+    trap = dataclasses.replace(setup.rig.trap, time_shared_dwell_s=float(dwell_s))
+    return dataclasses.replace(setup, layout=dataclasses.replace(layout, fingertips=tips),
+                               rig=dataclasses.replace(setup.rig, trap=trap))  # fmt: skip
+
+
+def ripple_of(setup: SimulationSetup) -> float:
+    """The positional-variance ratio of a bead in the set-up's time-shared traps over the
+    time-averaged trap (:func:`~microhands.physics.time_sharing.ripple_variance_ratio`; 1 if
+    the traps are not time-shared). From fingertip 0's trap (equal dwells: all alike)."""
+    rig, layout = setup.rig, setup.layout
+    dwell, n = rig.trap.time_shared_dwell_s, len(layout.fingertips)
+    if dwell is None or n == 0:
+        return 1.0
+    averaged = float(layout.trap_stiffness_pN_per_um(rig.trap)[0])
+    if averaged <= 0:
+        return 1.0
+    return ripple_variance_ratio(averaged * n, rig.bead.drag_pN_s_per_um(rig.medium),
+                                 rig.medium.kT_pN_um, n * dwell, 1.0 / n)  # fmt: skip

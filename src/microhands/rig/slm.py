@@ -30,7 +30,9 @@ from dataclasses import dataclass
 import numba
 import numpy as np
 from numpy.typing import NDArray
+from scipy import ndimage
 
+from microhands.physics.plant import TrapLight
 from microhands.rig.devices import DeviceError
 
 FloatArray = NDArray[np.float64]
@@ -165,6 +167,35 @@ def strongest_ghost(intensity: FloatArray, farfield_px: FloatArray, exclude_px: 
     return float(intensity[mask].max() / peaks.mean())
 
 
+GHOSTS_FROM = 0.01
+"""Ghost spots with at least this share of the mean trap's power act on beads in the plant. A
+ghost of share g pulls a bead held by a mean trap at most g w e^{-1/2} off it (w the trap's
+width, one bead radius): below 0.015 µm, a fifth of a camera pixel, for g < 1 %."""
+
+
+def ghost_spots(
+    intensity: FloatArray, farfield_px: FloatArray, share_from: float = GHOSTS_FROM,
+    exclude_px: int = 3,
+) -> tuple[FloatArray, FloatArray]:  # fmt: skip
+    """The far field's local maxima farther than ``exclude_px`` from every trap and the zero
+    order whose power (3 × 3 box, as :func:`spot_powers`) is at least ``share_from`` of the
+    mean trap's: their far-field pixels (G, 2, signed: −n/2 … n/2) and power shares (G,)."""
+    n = intensity.shape[0]
+    peaks = intensity == ndimage.maximum_filter(intensity, size=3, mode="wrap")
+    uv = np.rint(np.asarray(farfield_px, dtype=float).reshape(-1, 2)).astype(int) % n
+    for u, v in np.vstack([uv, [[0, 0]]]):
+        rows = np.arange(v - exclude_px, v + exclude_px + 1) % n
+        cols = np.arange(u - exclude_px, u + exclude_px + 1) % n
+        peaks[np.ix_(rows, cols)] = False
+    rows, cols = np.nonzero(peaks)
+    candidates = np.stack([cols, rows], axis=1).astype(float)
+    mean_trap = spot_powers(intensity, uv).mean()
+    share = spot_powers(intensity, candidates) / mean_trap
+    keep = share >= share_from
+    signed = (candidates[keep] + n / 2) % n - n / 2
+    return signed, share[keep]
+
+
 def relative_stiffness(powers: FloatArray) -> FloatArray:
     """Each trap's stiffness over the mean trap's: its power over the mean power."""
     p = np.asarray(powers, dtype=float)
@@ -226,12 +257,17 @@ class SLMTrapDevice:
         """Safe state: the hologram shown stays; later patterns are ignored."""
         self.held = True
 
+    def far_field_intensity(self) -> FloatArray:
+        """|FFT|² of the hologram shown under the SLM's illumination (n, n; sums to 1)."""
+        if self.last_phase is None or self.last_farfield_px is None:
+            raise DeviceError("SLM: no hologram shown yet")
+        return far_field_intensity(self.last_phase, self._amplitude)
+
     def far_field(self) -> tuple[FloatArray, float]:
         """Of the hologram shown: each trap's power (fractions of the light) and the strongest
         ghost (over the mean trap's peak)."""
-        if self.last_phase is None or self.last_farfield_px is None:
-            raise DeviceError("SLM: no hologram shown yet")
-        intensity = far_field_intensity(self.last_phase, self._amplitude)
+        intensity = self.far_field_intensity()
+        assert self.last_farfield_px is not None  # checked by far_field_intensity
         return (spot_powers(intensity, self.last_farfield_px),
                 strongest_ghost(intensity, self.last_farfield_px))  # fmt: skip
 
@@ -263,15 +299,26 @@ def wgs_phase(
     return np.asarray(hologram.get_phase())
 
 
-def hologram_gain(spec: SLMSpec) -> Callable[[FloatArray], FloatArray]:
+def hologram_light(
+    spec: SLMSpec, ghosts_from: float | None = GHOSTS_FROM
+) -> Callable[[FloatArray], TrapLight]:
     """For :func:`microhands.simulator.simulate`'s ``trap_gain``: each frame, the superposition
-    hologram of the commanded traps, its far field, and each trap's power over the mean trap's
-    (the plant's stiffness follows the light)."""
+    hologram of the commanded traps and its far field: each trap's power over the mean trap's
+    (the plant's stiffness follows the light) and the ghost spots with at least ``ghosts_from``
+    of a mean trap's power (:func:`ghost_spots`), placed in the FOV by the inverse of the
+    device's map (``None``: no ghosts)."""
     device = SLMTrapDevice(spec, lambda phase: None)
+    to_fov = np.linalg.inv(np.asarray(spec.farfield_px_per_um, dtype=float))
+    zero = np.asarray(spec.zero_order_fov_um, dtype=float)
 
-    def gain(positions_fov_um: FloatArray) -> FloatArray:
+    def light(positions_fov_um: FloatArray) -> TrapLight:
         device.set_positions(positions_fov_um)
-        powers, _ = device.far_field()
-        return relative_stiffness(powers)
+        intensity = device.far_field_intensity()
+        assert device.last_farfield_px is not None  # set just above
+        gain = relative_stiffness(spot_powers(intensity, device.last_farfield_px))
+        if ghosts_from is None:
+            return TrapLight(gain=gain, ghost_fov_um=np.zeros((0, 2)), ghost_gain=np.zeros(0))
+        uv, share = ghost_spots(intensity, device.last_farfield_px, ghosts_from)
+        return TrapLight(gain=gain, ghost_fov_um=zero + uv @ to_fov.T, ghost_gain=share)
 
-    return gain
+    return light

@@ -73,6 +73,7 @@ class TrapSection(_Section):
     profile: TrapProfile = _default(TrapSpec, "profile")
     speed_limit_um_s: Positive | None = None
     escape_distance_factor: Positive = _default(TrapSpec, "escape_distance_factor")
+    time_shared_dwell_s: Positive | None = None
 
 
 class StageSection(_Section):
