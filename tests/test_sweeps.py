@@ -166,7 +166,7 @@ def test_dataset_pass_rates_medians_and_worst(tmp_path: Path) -> None:
 
 
 def test_same_measures_whatever_the_workers_and_equal_to_a_serial_run(tmp_path: Path) -> None:
-    plan = _plan()
+    plan = _plan(seeds=2)  # four tasks: two for each of two workers
     reference = _measures(_serial(plan))
     runs = []
     for workers in (1, 2):
@@ -177,7 +177,7 @@ def test_same_measures_whatever_the_workers_and_equal_to_a_serial_run(tmp_path: 
         runs.append(_measures(outcome.run.records))
         ds = xr.open_dataset(out / "sweep.nc")
         assert set(ds["status"].values.ravel()) == {"done"}
-        assert ds.sizes == {"controller.k_q": 2, "timing.duration_s": 1, "seed": 3, "claim": 6}
+        assert ds.sizes == {"controller.k_q": 2, "timing.duration_s": 1, "seed": 2, "claim": 6}
         ds.close()
     assert runs[0] == reference
     assert runs[1] == reference  # bit-identical: JSON keeps every float exactly
