@@ -112,6 +112,16 @@ class Controller(Protocol):
 
 
 @runtime_checkable
+class WarmsUp(Protocol):
+    """A controller with compiled paths that its first step may not reach (a real-time loop calls
+    :meth:`warm_up` before its clock starts, so no path compiles on the clock)."""
+
+    def warm_up(self) -> None:
+        """Compile, or load from the cache, everything any later step may run."""
+        ...
+
+
+@runtime_checkable
 class AdaptiveController(Controller, Protocol):
     """A controller whose Lyapunov function the simulator can evaluate (the paper's)."""
 

@@ -284,3 +284,24 @@ def previous_pair_angles(
     :meth:`~microhands.control.collision.PairAngles.previous` gives, by one merge of sorted key
     lists (``keys`` must be sorted, as those of sorted collision pairs are)."""
     return _previous_pair_angles(stored_keys, stored_angles, keys)
+
+
+def warm_up() -> None:
+    """Compile (or load from the cache) every kernel here for the types the controller passes,
+    on two hands of one fingertip each.
+
+    A controller's first step reaches only the paths of its first state; collision avoidance,
+    for one, runs only once two hands come within r (exp1: about 6 s in), and a kernel compiled
+    then (a fresh installation: ~0.5 s; loaded from the cache: milliseconds) would stall a
+    real-time loop by as much. Called before a clock starts (:meth:`~microhands.control.
+    paper_controller.PaperController.warm_up`)."""
+    y = np.array([[0.0, 0.0], [1.0, 0.5]])
+    hand = np.array([0, 1], dtype=np.int64)
+    pairs = np.array([[0, 1]], dtype=np.int64)
+    desired_distances_compiled(np.ones((1, 2)), np.ones((1, 2, 2)))
+    formation_eta(y, pairs, np.ones(1), 1.0, 2)
+    hand_centroids_compiled(y, hand, 2, np.ones(2, dtype=np.bool_))
+    hand_angles_compiled(y, hand, 2, np.ones(2, dtype=np.bool_), np.zeros((2, 2)))
+    avoidance_compiled(y, pairs, hand, np.ones((2, 2)), np.zeros(1), 2.0, 2, 1.0, 0.5)
+    keys = np.array([1], dtype=np.int64)
+    previous_pair_angles(keys, np.zeros(1), keys)

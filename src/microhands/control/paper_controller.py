@@ -76,6 +76,7 @@ from microhands.control.kernels import (
     hand_centroids_compiled,
     previous_pair_angles,
 )
+from microhands.control.kernels import warm_up as kernels_warm_up
 from microhands.control.paper_config import PaperControllerConfig
 from microhands.control.regions import DynamicRegion
 from microhands.control.stage_control import StageController, StageTrajectory
@@ -131,6 +132,13 @@ class PaperController:
         self.stage = StageController(gains=config.stage, trajectory=stage_trajectory)
 
     # -- set-up ------------------------------------------------------------------------------
+    def warm_up(self) -> None:
+        """Load the compiled kernels of every path, collision avoidance included, before a
+        real-time clock starts (:func:`microhands.control.kernels.warm_up`); nothing to do
+        for the NumPy references."""
+        if self.config.compiled:
+            kernels_warm_up()
+
     def reset(self, rig: RigDescription, first: Measurement) -> None:
         """Learn the grasp formations from the first measurement."""
         cfg = self.config

@@ -44,7 +44,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from microhands.interface import Controller, Measurement, RigDescription
+from microhands.interface import Controller, Measurement, RigDescription, WarmsUp
 from microhands.rig.devices import Camera, DeviceError, Stage, TrapDevice, dated_read
 from microhands.rig.record import LiveRecord
 from microhands.rig.stage_drive import StageDrive
@@ -307,9 +307,13 @@ def limit_stage(
 
 
 def _warm_up(controller: Controller, first: Measurement) -> None:
-    """One step of a copy of the controller before the clock starts: its first step compiles or
-    loads its kernels (~30 ms), which the first frame of the run must not pay. A controller
-    that cannot be copied is not warmed up (its first frame may then be late)."""
+    """Before the clock starts: the controller's own warm-up (:class:`~microhands.interface.
+    WarmsUp`: the paths a first step does not reach, such as collision avoidance), then one
+    step of a copy of it: its first step compiles or loads its kernels (~30 ms), which the
+    first frame of the run must not pay. A controller that cannot be copied gets no twin step
+    (its first frame may then be late)."""
+    if isinstance(controller, WarmsUp):
+        controller.warm_up()
     try:
         twin = copy.deepcopy(controller)
     except Exception:

@@ -158,7 +158,7 @@ def detect_near(
         The beads and objects found, in px (beads with no spot and objects with no dark pixel
         are left out, as ``detect`` leaves out what it does not see).
     """
-    image = np.asarray(frame)
+    image = _read_only(np.asarray(frame))
     if image.ndim != 2 or image.shape != background.shape:
         raise ValueError(f"frame: expected a 2-D image of shape {background.shape}")
     a = spec.bead_radius_px
@@ -190,11 +190,31 @@ def detect_near(
     )
 
 
+def _read_only(image: NDArray) -> NDArray:
+    """``image`` as a read-only array (a view if it was writable): the kernels then see one
+    array type whatever the camera hands over, so the ones :func:`warm_up` loaded serve."""
+    if not image.flags.writeable:
+        return image
+    view = image.view()
+    view.flags.writeable = False
+    return view
+
+
+WARM_UP_DTYPES = (np.uint8, np.uint16)
+"""Frame types the kernels are loaded for: 8-bit and 12/16-bit cameras."""
+
+
 def warm_up() -> None:
-    """Compile (or load from the cache) the kernels on a tiny frame, before a clock starts."""
-    image = np.ones((8, 8), dtype=np.uint8)
+    """Compile (or load from the cache) the kernels before a clock starts, on a tiny frame of
+    each of :data:`WARM_UP_DTYPES`, read-only as :func:`detect_near` passes frames and as
+    :meth:`~microhands.vision.background.Background.full` makes surfaces. A kernel first
+    compiled on the clock stalls a loop by ~1 s on a fresh installation; loaded from the cache,
+    by tens of milliseconds."""
     surface = np.ones((8, 8), dtype=np.float32)
+    surface.flags.writeable = False
     centres = np.full((1, 2), 4.0)
-    _spots(image, surface, centres, 2, 2, np.float32(1.5), np.empty((1, 2)))
-    _dark_moments(image, surface, centres, np.zeros(1), np.ones((1, 2)), 0.5, np.float32(0.5),
-                  centres, 1.0, np.zeros((1, 6)))  # fmt: skip
+    for dtype in WARM_UP_DTYPES:
+        image = _read_only(np.ones((8, 8), dtype=dtype))
+        _spots(image, surface, centres, 2, 2, np.float32(1.5), np.empty((1, 2)))
+        _dark_moments(image, surface, centres, np.zeros(1), np.ones((1, 2)), 0.5,
+                      np.float32(0.5), centres, 1.0, np.zeros((1, 6)))  # fmt: skip
