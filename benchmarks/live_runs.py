@@ -27,6 +27,7 @@ MISSED_BUDGET = 0.01
 """The issue's budget: fewer than 1 % of the camera's frames miss their deadline."""
 
 _UNRENDERED = re.compile(r"render (\d+) of its (\d+) frames")
+_RENDERS = re.compile(r"renders took ([0-9.]+) ms median, ([0-9.]+) ms at the 99th")
 _CLAIM = re.compile(r"^\s+(PASS|FAIL)\s+(.+?):\s+(-?[0-9.]+(?:e-?\d+)?)")
 
 
@@ -42,6 +43,7 @@ def one_run(experiment: str, path: Path) -> dict:
     claims = {m.group(2): m.group(1) == "PASS" for m in matches}
     values = {m.group(2): float(m.group(3)) for m in matches}
     unrendered = _UNRENDERED.search(text)
+    renders = _RENDERS.search(text)
     with xr.open_dataset(path) as result:
         latency_ms = 1e3 * result["latency"].values
         return {
@@ -51,6 +53,7 @@ def one_run(experiment: str, path: Path) -> dict:
             "median_ms": float(np.median(latency_ms)),
             "p99_ms": float(np.percentile(latency_ms, 99)),
             "unrendered": int(unrendered.group(1)) if unrendered else 0,
+            "render_ms": (float(renders.group(1)), float(renders.group(2))) if renders else None,
             "stop": str(result.attrs.get("stop_reason", "")),
             "claims": claims,
             "values": values,
@@ -66,16 +69,18 @@ def main() -> None:
     args = parser.parse_args()
     folder = args.out or Path(tempfile.mkdtemp(prefix="live_runs_"))
     folder.mkdir(parents=True, exist_ok=True)
-    print(f"run  frames  missed  latency median  p99 (ms)  unrendered  claims   [{folder}]")
+    print(f"run  frames  missed  latency median  p99 (ms)  unrendered  render median  p99 (ms)"
+          f"  claims   [{folder}]")  # fmt: skip
     runs = []
     for k in range(max(args.runs, 1)):
         run = one_run(args.experiment, folder / f"{args.experiment}_{k}.nc")
         runs.append(run)
         met = sum(run["claims"].values())
         stop = f"  stopped: {run['stop']}" if run["stop"] else ""
+        render = "{:13.2f}  {:8.2f}".format(*run["render_ms"]) if run["render_ms"] else " " * 23
         print(f"{k:3d}  {run['frames']:6d}  {100 * run['missed']:5.1f}%  {run['median_ms']:14.2f}"
-              f"  {run['p99_ms']:8.2f}  {run['unrendered']:10d}  {met}/{len(run['claims'])}"
-              f"{stop}", flush=True)  # fmt: skip
+              f"  {run['p99_ms']:8.2f}  {run['unrendered']:10d}  {render}"
+              f"  {met}/{len(run['claims'])}{stop}", flush=True)  # fmt: skip
     missed = np.array([r["missed"] for r in runs])
     under = int((missed < MISSED_BUDGET).sum())
     medians = [r["median_ms"] for r in runs]

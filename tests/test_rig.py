@@ -139,6 +139,10 @@ def test_a_host_too_slow_to_render_every_frame_drops_frames_and_keeps_the_clock(
         assert age <= RENDER_SLACK_PERIODS * period + took[frame.index] + handoffs, frame.index
     gaps = np.diff([f.index for f in frames])
     assert gaps.min() >= 2  # a frame took 1.5 periods: the next tick was never on time
+    # the rig times its renders (each delivered frame's before it is queued), each at least
+    # the 1.5 periods slept
+    assert len(virtual.render_s) >= len(frames)
+    assert min(virtual.render_s) >= 1.5 * period
 
 
 def test_a_short_live_run_records_every_frame_and_stops_safely(session) -> None:

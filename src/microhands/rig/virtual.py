@@ -144,6 +144,8 @@ class VirtualRig:
         """Ticks advanced without a frame: the host was too late to render them."""
         self.worst_lateness_s = 0.0
         """Largest delay of a tick's work behind its instant on the clock."""
+        self.render_s: list[float] = []
+        """Wall time of every render (the virtual camera's cost on this host), s."""
 
     # -- the clock ---------------------------------------------------------------------------
 
@@ -195,6 +197,7 @@ class VirtualRig:
                 self.worst_lateness_s = max(self.worst_lateness_s, late)
                 if late <= RENDER_SLACK_PERIODS * self.period_s:
                     image = self._render(truth)
+                    self.render_s.append(time.monotonic() - now)
                     with self._ready:
                         # it shows the state of this tick; it arrives once rendered (readout)
                         self._frames.append(Frame(image=image, timestamp_s=time.monotonic(),
