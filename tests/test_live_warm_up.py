@@ -93,3 +93,54 @@ def test_nothing_compiles_after_the_live_loops_warm_ups() -> None:
     assert result["pairs"] > 0  # the avoidance path was reached
     assert result["found"] == [8, 8]  # and the detector saw every bead, both cameras
     assert result["grown"] == {}
+
+
+_SCRIPT_CONTACTS = r"""
+import json, sys
+import numba
+from microhands.rig.live import _warm_up
+from microhands.rig.session import first_measurement, rig_description, virtual_session
+from microhands.scenario import load_scenario
+from microhands.simulator import simulate
+
+def signatures():
+    out = {}
+    for name, module in list(sys.modules.items()):
+        if name.startswith("microhands"):
+            for value in list(vars(module).values()):
+                if isinstance(value, numba.core.registry.CPUDispatcher):
+                    key = value.py_func.__module__ + "." + value.py_func.__name__
+                    out[key] = [str(s) for s in value.signatures]
+    return out
+
+scenario = load_scenario(sys.argv[1])
+setup = scenario.to_setup()
+controller = scenario.make_controller(setup)
+session = virtual_session(setup)  # the virtual rig's warm-up
+session.virtual.close()
+first = first_measurement(setup)
+controller.reset(rig_description(setup), first)
+_warm_up(controller, first)  # the loop's, before its clock
+before = signatures()
+result = simulate(setup, controller)  # the objects come into contact, the hands merge
+after = signatures()
+grown = {k: v for k, v in after.items() if len(v) > len(before.get(k, []))
+         and k.startswith(("microhands.physics", "microhands.control"))}
+contacts = sum(e.kind == "contact_begin" and e.body.startswith("objects")
+               and e.other.startswith("objects") for e in result.events)
+print(json.dumps({"contacts": contacts, "grown": grown}))
+"""
+
+EXP3 = EXP1.with_name("exp3.yaml")
+
+
+def test_the_plant_and_the_task_controller_compile_nothing_when_objects_touch() -> None:
+    """exp3 (objects brought into contact, merged): after the virtual rig's and the loop's
+    warm-ups, the plant's contact kernels and the timeline's surface gap are loaded (before,
+    the first object contact compiled them on the rig's clock and the loop's)."""
+    run = subprocess.run([sys.executable, "-c", _SCRIPT_CONTACTS, str(EXP3)],
+                         capture_output=True, text=True, timeout=600, check=False)  # fmt: skip
+    assert run.returncode == 0, run.stderr[-2000:]
+    result = json.loads(run.stdout.strip().splitlines()[-1])
+    assert result["contacts"] > 0  # the contact paths were reached
+    assert result["grown"] == {}

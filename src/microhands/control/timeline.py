@@ -464,6 +464,13 @@ class TaskController:
                                                  *self._hand_objects[other]}))  # fmt: skip
         self._hand_objects[other] = ()
 
+    def warm_up(self) -> None:
+        """The inner controller's warm-up and the surface gap of :class:`ObjectsInContact`
+        (first evaluated when a phase waits for a contact), before a real-time clock starts."""
+        self.inner.warm_up()
+        disc = np.zeros(2)
+        surface_gap(disc, 1.0, 1.0, 0.0, disc + 3.0, 1.0, 1.0, 0.0)
+
     def reset(self, rig: RigDescription, first: Measurement) -> None:
         """Reset the inner controller (and its stage trajectory) and every phase."""
         self.inner.set_stage_trajectory(self._initial_trajectory)

@@ -299,6 +299,14 @@ class ContactPlant:
         self._pairs = self._candidate_pairs()
 
     # -- state ------------------------------------------------------------------------------
+    def warm_up(self) -> None:
+        """Load the kernels that only contacts between bodies of different hands reach (the
+        depth of each candidate pair; a first frame has none), so that a plant advanced on a
+        real-time clock never compiles; the state is left as it was."""
+        if self.position_um.shape[0] >= 2:
+            pair_depths(self.position_um, self.angle_rad, self._semi_axes,
+                        np.array([[0, 1]], dtype=np.int64))  # fmt: skip
+
     def truth(self, time_s: float) -> Measurement:
         """The true state as a perfect measurement."""
         n = self.n_fingertips

@@ -36,6 +36,7 @@ from numpy.typing import NDArray
 
 from microhands.config import SimulationSetup
 from microhands.interface import Command, Measurement
+from microhands.physics.contact_plant import ContactPlant
 from microhands.rig.devices import DeviceError, DeviceTimeoutError, Frame
 from microhands.rig.stage_drive import StageDrive
 from microhands.simulator import make_plant
@@ -158,6 +159,8 @@ class VirtualRig:
         truth = plant.truth(0.0)
         self._render_with(truth, np.random.default_rng(0))
         plant.advance(self._command, 0.0)
+        if isinstance(plant, ContactPlant):  # what later contacts reach
+            plant.warm_up()
 
     @property
     def running(self) -> bool:
