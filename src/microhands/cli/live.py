@@ -67,11 +67,15 @@ def live(
         f"{record.missed_fraction:.1%} of the camera's frames missed their deadline; latency "
         f"median {np.median(latency):.2f} ms, 99th percentile {np.percentile(latency, 99):.2f} ms)"
     )
-    if virtual is not None and virtual.render_s:
+    if virtual is not None and virtual.render_s and virtual.advance_s:
         render_ms = 1e3 * np.asarray(virtual.render_s)
+        physics_ms = 1e3 * np.asarray(virtual.advance_s)
         typer.echo(f"the virtual camera's renders took {np.median(render_ms):.2f} ms median, "
                    f"{np.percentile(render_ms, 99):.2f} ms at the 99th percentile, "
-                   f"{render_ms.max():.2f} ms at most")  # fmt: skip
+                   f"{render_ms.max():.2f} ms at most; the physics of a frame "
+                   f"{np.median(physics_ms):.2f} ms median, {np.percentile(physics_ms, 99):.2f} ms "
+                   f"at the 99th percentile (the camera period: "
+                   f"{1e3 * virtual.period_s:.2f} ms)")  # fmt: skip
     if virtual is not None and virtual.unrendered_frames:
         unrendered, late_ms = virtual.unrendered_frames, virtual.worst_lateness_s * 1e3
         typer.echo(f"the virtual rig was too slow on this host to render {unrendered} of its "

@@ -27,6 +27,66 @@ import numpy as np
 from numpy.typing import NDArray
 
 _BISECTION_STEPS = 48
+"""Most steps of the search for the Perram–Wertheim maximiser (the bracket then 2⁻⁴⁸ wide)."""
+_LAMBDA_TOLERANCE = 1e-14
+"""The search stops once a step changes λ by less than this (λ ∈ [0, 1])."""
+
+
+@numba.njit(cache=True, inline="always")
+def _pw_maximiser(
+    rx: float, ry: float, si11: float, si12: float, si22: float, d11: float, d12: float,
+    d22: float,
+) -> tuple[float, float, float]:  # fmt: skip
+    """λ that maximises ``F(λ) = λ(1 − λ) rᵀ u``, ``u = C(λ)⁻¹ r``, ``C = Σ_i + λ D``, and u.
+
+    F is concave on [0, 1] with ``F(0) = F(1) = 0``, so its maximiser is the one root of
+
+        F'(λ)  = (1 − 2λ) rᵀu − λ(1 − λ) uᵀD u,
+        F''(λ) = −2 rᵀu − 2(1 − 2λ) uᵀD u + 2λ(1 − λ) (D u)ᵀ C⁻¹ (D u)
+
+    (from ``du/dλ = −C⁻¹ D u``). Newton steps on F' inside a bracket [lo, hi] of the root that
+    every evaluation narrows; a step that would leave the bracket, or F'' ≥ 0, is replaced by
+    the bracket's midpoint (bisection). Stops when a step moves λ by less than
+    :data:`_LAMBDA_TOLERANCE` (typically after 4–6 evaluations against the 48 of bisection),
+    or after :data:`_BISECTION_STEPS` evaluations.
+    """
+    lo = 0.0
+    hi = 1.0
+    lam = 0.5
+    ux = 0.0
+    uy = 0.0
+    for _ in range(_BISECTION_STEPS):
+        c11 = si11 + lam * d11
+        c12 = si12 + lam * d12
+        c22 = si22 + lam * d22
+        inv_det = 1.0 / (c11 * c22 - c12 * c12)
+        ux = (c22 * rx - c12 * ry) * inv_det
+        uy = (-c12 * rx + c11 * ry) * inv_det
+        ru = rx * ux + ry * uy
+        dux = d11 * ux + d12 * uy
+        duy = d12 * ux + d22 * uy
+        udu = ux * dux + uy * duy
+        weight = lam * (1.0 - lam)
+        slope = (1.0 - 2.0 * lam) * ru - weight * udu
+        if slope > 0.0:
+            lo = lam
+        else:
+            hi = lam
+        wx = (c22 * dux - c12 * duy) * inv_det  # C⁻¹ D u
+        wy = (-c12 * dux + c11 * duy) * inv_det
+        curvature = -2.0 * ru - 2.0 * (1.0 - 2.0 * lam) * udu + 2.0 * weight * (dux * wx + duy * wy)
+        step = -slope / curvature if curvature < 0.0 else math.inf
+        new = lam + step
+        if not (lo < new < hi):
+            new = 0.5 * (lo + hi)
+        if abs(new - lam) < _LAMBDA_TOLERANCE:
+            return lam, ux, uy  # u is C(λ)⁻¹ r of this λ
+        lam = new
+    c11 = si11 + lam * d11  # out of steps: u of the last λ
+    c12 = si12 + lam * d12
+    c22 = si22 + lam * d22
+    inv_det = 1.0 / (c11 * c22 - c12 * c12)
+    return lam, (c22 * rx - c12 * ry) * inv_det, (-c12 * rx + c11 * ry) * inv_det
 
 
 @numba.njit(cache=True, inline="always")
@@ -85,26 +145,7 @@ def pair_geometry(
     d11 = sj11 - si11
     d12 = sj12 - si12
     d22 = sj22 - si22
-    lo = 0.0
-    hi = 1.0
-    lam = 0.5
-    ux = 0.0
-    uy = 0.0
-    for _ in range(_BISECTION_STEPS):
-        lam = 0.5 * (lo + hi)
-        c11 = si11 + lam * d11
-        c12 = si12 + lam * d12
-        c22 = si22 + lam * d22
-        det = c11 * c22 - c12 * c12
-        ux = (c22 * rx - c12 * ry) / det
-        uy = (-c12 * rx + c11 * ry) / det
-        slope = (1.0 - 2.0 * lam) * (rx * ux + ry * uy) - lam * (1.0 - lam) * (
-            ux * (d11 * ux + d12 * uy) + uy * (d12 * ux + d22 * uy)
-        )
-        if slope > 0.0:
-            lo = lam
-        else:
-            hi = lam
+    lam, ux, uy = _pw_maximiser(rx, ry, si11, si12, si22, d11, d12, d22)
     weight = lam * (1.0 - lam)
     contact_F = weight * (rx * ux + ry * uy)
     unorm = math.sqrt(ux * ux + uy * uy)

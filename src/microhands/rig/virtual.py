@@ -147,6 +147,8 @@ class VirtualRig:
         """Largest delay of a tick's work behind its instant on the clock."""
         self.render_s: list[float] = []
         """Wall time of every render (the virtual camera's cost on this host), s."""
+        self.advance_s: list[float] = []
+        """Wall time of every tick's physics (one frame of the plant), s."""
 
     # -- the clock ---------------------------------------------------------------------------
 
@@ -211,7 +213,9 @@ class VirtualRig:
                     self.unrendered_frames += 1
                 with self._lock:
                     command = self._command
+                began = time.monotonic()
                 report = self._plant.advance(command, time_s)
+                self.advance_s.append(time.monotonic() - began)
                 room = MAX_EVENTS + 1 - len(self.events)
                 if report.events and room > 0:
                     self.events.extend(report.events[:room])
