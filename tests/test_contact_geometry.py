@@ -52,8 +52,8 @@ def test_the_maximiser_is_scipys_and_the_contact_quantities_follow_from_it() -> 
         # the normal is C⁻¹ r at the maximiser, the contact point (1 − λ) Σ_i C⁻¹ r
         u = np.linalg.solve((1 - lam) * si + lam * sj, r)
         assert np.hypot(nx, ny) == pytest.approx(1.0, abs=1e-14)
-        assert np.array([nx, ny]) == pytest.approx(u / np.linalg.norm(u), abs=1e-9)
-        assert np.array([px, py]) == pytest.approx((1 - lam) * si @ u, abs=1e-9 * max(ai, bi))
+        assert np.array([nx, ny]) == pytest.approx(u / np.linalg.norm(u), abs=1e-12)
+        assert np.array([px, py]) == pytest.approx((1 - lam) * si @ u, abs=1e-12 * max(ai, bi))
         checked += 1
     assert checked == 400
 
