@@ -16,19 +16,12 @@ from pathlib import Path
 
 EXP1 = Path(__file__).resolve().parents[1] / "src" / "microhands" / "scenarios" / "exp1.yaml"
 
-_SCRIPT = r"""
+_SIGNATURES = r"""
 import json, sys
 import numba
-import numpy as np
-from microhands.rig.live import _warm_up, warm_up_detection
-from microhands.rig.session import first_measurement, rig_description
-from microhands.scenario import load_scenario
-from microhands.vision.background import fit_background
-from microhands.vision.camera import CameraSpec, render
-from microhands.vision.detection import DetectorSpec, detect
-from microhands.vision.local_detection import detect_near
 
 def signatures():
+    # every compiled signature of every numba dispatcher in microhands' loaded modules
     out = {}
     for name, module in list(sys.modules.items()):
         if name.startswith("microhands"):
@@ -37,6 +30,17 @@ def signatures():
                     key = value.py_func.__module__ + "." + value.py_func.__name__
                     out[key] = [str(s) for s in value.signatures]
     return out
+"""
+
+_SCRIPT = r"""
+import numpy as np
+from microhands.rig.live import _warm_up, warm_up_detection
+from microhands.rig.session import first_measurement, rig_description
+from microhands.scenario import load_scenario
+from microhands.vision.background import fit_background
+from microhands.vision.camera import CameraSpec, render
+from microhands.vision.detection import DetectorSpec, detect
+from microhands.vision.local_detection import detect_near
 
 scenario = load_scenario(sys.argv[1])
 setup = scenario.to_setup()
@@ -86,8 +90,8 @@ print(json.dumps({"pairs": pairs, "found": found, "grown": grown}))
 
 
 def test_nothing_compiles_after_the_live_loops_warm_ups() -> None:
-    run = subprocess.run([sys.executable, "-c", _SCRIPT, str(EXP1)], capture_output=True,
-                         text=True, timeout=600, check=False)  # fmt: skip
+    run = subprocess.run([sys.executable, "-c", _SIGNATURES + _SCRIPT, str(EXP1)],
+                         capture_output=True, text=True, timeout=600, check=False)  # fmt: skip
     assert run.returncode == 0, run.stderr[-2000:]
     result = json.loads(run.stdout.strip().splitlines()[-1])
     assert result["pairs"] > 0  # the avoidance path was reached
@@ -96,22 +100,10 @@ def test_nothing_compiles_after_the_live_loops_warm_ups() -> None:
 
 
 _SCRIPT_CONTACTS = r"""
-import json, sys
-import numba
 from microhands.rig.live import _warm_up
 from microhands.rig.session import first_measurement, rig_description, virtual_session
 from microhands.scenario import load_scenario
 from microhands.simulator import simulate
-
-def signatures():
-    out = {}
-    for name, module in list(sys.modules.items()):
-        if name.startswith("microhands"):
-            for value in list(vars(module).values()):
-                if isinstance(value, numba.core.registry.CPUDispatcher):
-                    key = value.py_func.__module__ + "." + value.py_func.__name__
-                    out[key] = [str(s) for s in value.signatures]
-    return out
 
 scenario = load_scenario(sys.argv[1])
 setup = scenario.to_setup()
@@ -138,7 +130,7 @@ def test_the_plant_and_the_task_controller_compile_nothing_when_objects_touch() 
     """exp3 (objects brought into contact, merged): after the virtual rig's and the loop's
     warm-ups, the plant's contact kernels and the timeline's surface gap are loaded (before,
     the first object contact compiled them on the rig's clock and the loop's)."""
-    run = subprocess.run([sys.executable, "-c", _SCRIPT_CONTACTS, str(EXP3)],
+    run = subprocess.run([sys.executable, "-c", _SIGNATURES + _SCRIPT_CONTACTS, str(EXP3)],
                          capture_output=True, text=True, timeout=600, check=False)  # fmt: skip
     assert run.returncode == 0, run.stderr[-2000:]
     result = json.loads(run.stdout.strip().splitlines()[-1])
