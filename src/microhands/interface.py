@@ -113,8 +113,9 @@ class Controller(Protocol):
 
 @runtime_checkable
 class WarmsUp(Protocol):
-    """A controller with compiled paths that its first step may not reach (a real-time loop calls
-    :meth:`warm_up` before its clock starts, so no path compiles on the clock)."""
+    """A controller or plant with compiled paths that its first step may not reach (a real-time
+    loop, and the virtual rig for its plant, call :meth:`warm_up` before the clock starts, so no
+    path compiles on the clock)."""
 
     def warm_up(self) -> None:
         """Compile, or load from the cache, everything any later step may run."""

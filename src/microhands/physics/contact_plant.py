@@ -42,7 +42,7 @@ from microhands.physics.layout import NO_HAND, Layout
 from microhands.physics.neighbours import pairs_with_gap_below
 from microhands.physics.parameters import RigSpec
 from microhands.physics.plant import FrameReport, substeps_per_frame
-from microhands.physics.time_sharing import ripple_variance_ratio
+from microhands.physics.time_sharing import equal_dwell_ripple
 from microhands.storage.events import Event
 
 FloatArray = NDArray[np.float64]
@@ -277,8 +277,8 @@ class ContactPlant:
         finite = self.stiffness_pN_per_um > 0
         stiffest = self.stiffness_pN_per_um[finite].max() if finite.any() else 0.0
         if self._dwell_s > 0 and stiffest > 0:
-            ripple = ripple_variance_ratio(stiffest * shared, bead_drag, medium.kT_pN_um,
-                                           self._dwell_s * shared, 1.0 / shared)  # fmt: skip
+            ripple = equal_dwell_ripple(stiffest, shared, self._dwell_s, bead_drag,
+                                        medium.kT_pN_um)  # fmt: skip
             if ripple > 1.0 + RESOLVE_RIPPLE_ABOVE:  # a slow cycle: resolve the lit relaxation
                 stiffest *= shared
         shortest = bead_drag / stiffest if stiffest > 0 else math.inf

@@ -34,6 +34,19 @@ square (~1e-16), below the rounding of λ ∈ [0, 1]."""
 
 
 @numba.njit(cache=True, inline="always")
+def _c_inverse_r(
+    lam: float, rx: float, ry: float, si11: float, si12: float, si22: float, d11: float,
+    d12: float, d22: float,
+) -> tuple[float, float, float, float, float, float]:  # fmt: skip
+    """``C(λ) = Σ_i + λ D`` (entries 11, 12, 22), ``1/det C`` and ``u = C⁻¹ r``."""
+    c11 = si11 + lam * d11
+    c12 = si12 + lam * d12
+    c22 = si22 + lam * d22
+    inv_det = 1.0 / (c11 * c22 - c12 * c12)
+    return c11, c12, c22, inv_det, (c22 * rx - c12 * ry) * inv_det, (-c12 * rx + c11 * ry) * inv_det
+
+
+@numba.njit(cache=True, inline="always")
 def _pw_maximiser(
     rx: float, ry: float, si11: float, si12: float, si22: float, d11: float, d12: float,
     d22: float,
@@ -56,12 +69,8 @@ def _pw_maximiser(
     hi = 1.0
     lam = 0.5
     for _ in range(_BISECTION_STEPS):
-        c11 = si11 + lam * d11
-        c12 = si12 + lam * d12
-        c22 = si22 + lam * d22
-        inv_det = 1.0 / (c11 * c22 - c12 * c12)
-        ux = (c22 * rx - c12 * ry) * inv_det
-        uy = (-c12 * rx + c11 * ry) * inv_det
+        c11, c12, c22, inv_det, ux, uy = _c_inverse_r(lam, rx, ry, si11, si12, si22, d11, d12,
+                                                      d22)  # fmt: skip
         ru = rx * ux + ry * uy
         dux = d11 * ux + d12 * uy
         duy = d12 * ux + d22 * uy
@@ -83,11 +92,8 @@ def _pw_maximiser(
             break
         new = lam + step
         lam = new if lo < new < hi else 0.5 * (lo + hi)
-    c11 = si11 + lam * d11
-    c12 = si12 + lam * d12
-    c22 = si22 + lam * d22
-    inv_det = 1.0 / (c11 * c22 - c12 * c12)
-    return lam, (c22 * rx - c12 * ry) * inv_det, (-c12 * rx + c11 * ry) * inv_det
+    ux, uy = _c_inverse_r(lam, rx, ry, si11, si12, si22, d11, d12, d22)[4:]
+    return lam, ux, uy
 
 
 @numba.njit(cache=True, inline="always")

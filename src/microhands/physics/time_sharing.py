@@ -83,6 +83,16 @@ def ripple_variance_ratio(
     return (duty * lit_mean + (1 - duty) * dark_mean) / averaged
 
 
+def equal_dwell_ripple(
+    averaged_stiffness_pN_per_um: float, n_traps: int, dwell_s: float, drag_pN_s_per_um: float,
+    kT_pN_um: float,
+) -> float:  # fmt: skip
+    """:func:`ripple_variance_ratio` of one of ``n_traps`` traps sharing a beam with equal dwells
+    ``dwell_s``, given its time-averaged stiffness (the beam's is N times it, the duty 1/N)."""
+    return ripple_variance_ratio(averaged_stiffness_pN_per_um * n_traps, drag_pN_s_per_um,
+                                 kT_pN_um, n_traps * dwell_s, 1.0 / n_traps)  # fmt: skip
+
+
 def ripple_variance_um2(
     phase_s: ArrayLike,
     beam_stiffness_pN_per_um: float,

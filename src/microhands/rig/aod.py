@@ -29,7 +29,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from microhands.config import SimulationSetup
-from microhands.physics.time_sharing import duty_cycles, ripple_variance_ratio
+from microhands.physics.time_sharing import duty_cycles, equal_dwell_ripple
 from microhands.rig.devices import DeviceError
 
 if TYPE_CHECKING:
@@ -199,7 +199,7 @@ def time_shared_setup(
 
 def ripple_of(setup: SimulationSetup) -> float:
     """The positional-variance ratio of a bead in the set-up's time-shared traps over the
-    time-averaged trap (:func:`~microhands.physics.time_sharing.ripple_variance_ratio`; 1 if
+    time-averaged trap (:func:`~microhands.physics.time_sharing.equal_dwell_ripple`; 1 if
     the traps are not time-shared). From fingertip 0's trap (equal dwells: all alike)."""
     rig, layout = setup.rig, setup.layout
     dwell, n = rig.trap.time_shared_dwell_s, len(layout.fingertips)
@@ -208,5 +208,5 @@ def ripple_of(setup: SimulationSetup) -> float:
     averaged = float(layout.trap_stiffness_pN_per_um(rig.trap)[0])
     if averaged <= 0:
         return 1.0
-    return ripple_variance_ratio(averaged * n, rig.bead.drag_pN_s_per_um(rig.medium),
-                                 rig.medium.kT_pN_um, n * dwell, 1.0 / n)  # fmt: skip
+    return equal_dwell_ripple(averaged, n, dwell, rig.bead.drag_pN_s_per_um(rig.medium),
+                              rig.medium.kT_pN_um)  # fmt: skip

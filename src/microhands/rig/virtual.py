@@ -35,8 +35,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from microhands.config import SimulationSetup
-from microhands.interface import Command, Measurement
-from microhands.physics.contact_plant import ContactPlant
+from microhands.interface import Command, Measurement, WarmsUp
 from microhands.rig.devices import DeviceError, DeviceTimeoutError, Frame
 from microhands.rig.stage_drive import StageDrive
 from microhands.simulator import make_plant
@@ -161,7 +160,7 @@ class VirtualRig:
         truth = plant.truth(0.0)
         self._render_with(truth, np.random.default_rng(0))
         plant.advance(self._command, 0.0)
-        if isinstance(plant, ContactPlant):  # what later contacts reach
+        if isinstance(plant, WarmsUp):  # what later contacts reach
             plant.warm_up()
 
     @property
