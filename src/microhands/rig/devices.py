@@ -6,7 +6,9 @@ of the FOV origin in the sample (stage) frame, as everywhere in microhands.
 
 from __future__ import annotations
 
+import math
 import time
+import weakref
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Protocol, TypeVar, runtime_checkable
@@ -18,13 +20,52 @@ FloatArray = NDArray[np.float64]
 T = TypeVar("T")
 
 
+READ_RETRIES = 2
+"""Extra reads :func:`dated_read` may take when a read took much longer than its device's
+fastest."""
+SLOW_READ_S = 1e-4
+"""A read is dated anew when it took more than twice its device's fastest read plus this."""
+
+_FASTEST_READ_S: weakref.WeakKeyDictionary[object, float] = weakref.WeakKeyDictionary()
+
+
 def dated_read(read: Callable[[], T]) -> tuple[float, T]:
     """A device reading and its instant (``time.monotonic``): the middle of the clock readings
     around it, so a host that switches threads between the read and the clock does not date it
-    late."""
+    late.
+
+    The instant is known only within the read's duration. A read that took more than twice the
+    fastest read of its device (the object ``read`` is a method of) plus :data:`SLOW_READ_S` —
+    the host stalled the thread in the middle of it — is taken again, up to
+    :data:`READ_RETRIES` times, and the shortest is kept: a stall of 1 ms inside a read would
+    date it up to 0.5 ms off (2.5 nm of a stage moving at 5 µm/s). A device whose every read is
+    slow (a serial controller) sets its own fastest read and is not read twice. ``read`` must
+    be free of side effects (a position, not a differentiated velocity)."""
+    owner = getattr(read, "__self__", read)
+    try:
+        fastest = _FASTEST_READ_S.get(owner, math.inf)
+    except TypeError:  # not weakly referable: no memory of its reads
+        owner, fastest = None, math.inf
+    took, instant, value = _timed(read)
+    fastest = min(fastest, took)
+    for _ in range(READ_RETRIES):
+        if took <= 2.0 * fastest + SLOW_READ_S:
+            break
+        again, at, reading = _timed(read)
+        fastest = min(fastest, again)
+        if again < took:
+            took, instant, value = again, at, reading
+    if owner is not None:
+        _FASTEST_READ_S[owner] = fastest
+    return instant, value
+
+
+def _timed(read: Callable[[], T]) -> tuple[float, float, T]:
+    """How long ``read()`` took, the middle of it, and its value."""
     before = time.monotonic()
     value = read()
-    return 0.5 * (before + time.monotonic()), value
+    after = time.monotonic()
+    return after - before, 0.5 * (before + after), value
 
 
 class DeviceError(RuntimeError):
