@@ -194,6 +194,7 @@ def test_live_runs_on_a_rig_file_from_the_command_line(lab: Path) -> None:
         capture_output=True, text=True, timeout=120, env=env,
     )  # fmt: skip
     assert done.returncode == 0, done.stderr
+    assert done.stdout.startswith("the loop runs at ")  # real-time or normal, and why
     with xr.open_dataset(out) as data:
         assert data.sizes["time"] > 50 and "q" in data and "y" not in data  # no truth on a lab rig
 

@@ -4,6 +4,7 @@ truth."""
 
 from __future__ import annotations
 
+import contextlib
 from pathlib import Path
 from typing import TYPE_CHECKING, Annotated
 
@@ -36,6 +37,10 @@ def live(
     duration_s: Annotated[
         float | None, typer.Option(help="Wall time in s (default: the scenario's duration).")
     ] = None,
+    realtime: Annotated[
+        bool,
+        typer.Option(help="Run the loop's threads under SCHED_FIFO where allowed (docs/rig.md)."),
+    ] = True,
 ) -> None:
     """Run a scenario in real time on a rig: frame → detection → controller → traps and stage,
     every frame with a deadline (docs/rig.md). The rig: the virtual one, or a rig file (a
@@ -60,7 +65,8 @@ def live(
     if not (np.isfinite(wall) and 0 < wall <= 3600):
         fail(f"--duration-s: must be > 0 and at most 3600 (got {wall})")
     with DeferredSignals() as signals:  # a signal stops the loop between frames
-        record, virtual = _live_run(setup, controller, wall, target_path, signals, rig_file)
+        record, virtual = _live_run(setup, controller, wall, target_path, signals, rig_file,
+                                    realtime)  # fmt: skip
     latency = np.asarray(record.latency_s) * 1e3
     typer.echo(
         f"wrote {target_path} ({len(latency)} frames processed, {record.frames_dropped} dropped; "
@@ -139,9 +145,12 @@ def _live_run(
     target_path: Path,
     signals: DeferredSignals,
     rig_file: RigFile | None = None,
+    realtime: bool = True,
 ) -> tuple[LiveRecord, VirtualRig | None]:
-    """The body of ``live``: warm-up, the loop, the record written as it goes."""
+    """The body of ``live``: warm-up, the loop (under real-time scheduling where allowed, set
+    before its threads start so they inherit it), the record written as it goes."""
     from microhands.rig.live import LiveSpec, run_live
+    from microhands.rig.realtime import real_time_scheduling
     from microhands.rig.record import LiveRecord
     from microhands.rig.recording import LiveRecorder
 
@@ -152,9 +161,13 @@ def _live_run(
     truth = virtual.truth if virtual is not None else None
     recorder = LiveRecorder(target_path, len(layout.fingertip_position_um),
                             len(layout.object_position_um), truth)  # fmt: skip
+    scheduling = (real_time_scheduling() if realtime
+                  else contextlib.nullcontext("normal priority (--no-realtime)"))  # fmt: skip
     try:
-        run_live(live_rig, controller, LiveSpec(duration_s=wall_s), record,
-                 recorder.on_frame, check=signals.raise_if_set)  # fmt: skip
+        with scheduling as policy:
+            typer.echo(f"the loop runs at {policy}")
+            run_live(live_rig, controller, LiveSpec(duration_s=wall_s), record,
+                     recorder.on_frame, check=signals.raise_if_set)  # fmt: skip
     except Exception as error:  # a device fault: the rig is safe, the record is written below
         record.stop_reason = record.stop_reason or f"{type(error).__name__}: {error}"
         if virtual is not None and virtual.failure is not None:

@@ -1,0 +1,74 @@
+"""Real-time scheduling of the live loop (``rig/realtime.py``): the threads the loop starts run
+under SCHED_FIFO, the policy is given back, and a host that does not allow it is said so."""
+
+from __future__ import annotations
+
+import os
+import threading
+from pathlib import Path
+
+import pytest
+
+from microhands.rig.realtime import REAL_TIME_PRIORITY, real_time_scheduling
+
+EXP1 = Path(__file__).resolve().parents[1] / "src" / "microhands" / "scenarios" / "exp1.yaml"
+
+
+def _allowed() -> bool:
+    if not hasattr(os, "sched_setscheduler"):
+        return False
+    policy, parameters = os.sched_getscheduler(0), os.sched_getparam(0)
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(1))
+    except OSError:
+        return False
+    os.sched_setscheduler(0, policy, parameters)
+    return True
+
+
+@pytest.mark.skipif(not _allowed(), reason="this host does not allow SCHED_FIFO")
+def test_the_loop_and_the_threads_it_starts_run_under_sched_fifo_until_the_end() -> None:
+    from microhands.rig.session import virtual_session
+    from microhands.scenario import load_scenario
+
+    before = os.sched_getscheduler(0)
+    made = virtual_session(load_scenario(EXP1).to_setup())  # its thread starts with the clock
+    try:
+        with real_time_scheduling() as line:
+            assert line == f"real-time priority (SCHED_FIFO {REAL_TIME_PRIORITY})"
+            assert os.sched_getscheduler(0) == os.SCHED_FIFO
+            assert os.sched_getparam(0).sched_priority == REAL_TIME_PRIORITY
+            seen: dict[str, int] = {}
+            helper = threading.Thread(target=lambda: seen.update(policy=os.sched_getscheduler(0)))
+            helper.start()
+            helper.join()
+            assert seen["policy"] == os.SCHED_FIFO
+            made.live.camera.start()  # Micro-Manager's acquisition thread starts the rig's clock
+            made.live.camera.next_frame(2.0)
+            clock = made.virtual._thread
+            assert clock is not None and clock.native_id is not None
+            assert os.sched_getscheduler(clock.native_id) == os.SCHED_FIFO
+            made.live.camera.stop()
+    finally:
+        made.virtual.close()
+    assert os.sched_getscheduler(0) == before
+
+
+def test_a_host_that_refuses_real_time_scheduling_gets_a_normal_loop_and_a_reason(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    if not hasattr(os, "sched_setscheduler"):
+        with real_time_scheduling() as line:
+            assert line == "normal priority (this system has no SCHED_FIFO)"
+        return
+    before = os.sched_getscheduler(0)
+
+    def refuse(pid: int, policy: int, parameters: os.sched_param) -> None:
+        raise PermissionError(1, "Operation not permitted")
+
+    monkeypatch.setattr(os, "sched_setscheduler", refuse)
+    with real_time_scheduling() as line:
+        assert (
+            line == "normal priority (real-time scheduling not permitted: Operation not permitted)"
+        )
+        assert os.sched_getscheduler(0) == before
