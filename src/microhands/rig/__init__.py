@@ -6,5 +6,6 @@ physics simulator advanced in wall-clock time behind them, :mod:`~microhands.rig
 the mapping from the paper's stage force u to the set-points a motorised stage accepts, and
 :mod:`~microhands.rig.unicore` the same virtual devices as Micro-Manager Python devices
 (pymmcore-plus ``UniMMCore``) with adapters that drive any Micro-Manager core through the
-protocols. See docs/rig.md.
+protocols, :mod:`~microhands.rig.live` the real-time loop and :mod:`~microhands.rig.realtime`
+its scheduling. See docs/rig.md.
 """
