@@ -72,3 +72,17 @@ def test_a_host_that_refuses_real_time_scheduling_gets_a_normal_loop_and_a_reaso
             line == "normal priority (real-time scheduling not permitted: Operation not permitted)"
         )
         assert os.sched_getscheduler(0) == before
+
+
+def test_no_realtime_keeps_the_loop_at_normal_priority_and_says_so(tmp_path: Path) -> None:
+    import subprocess
+    import sys
+
+    done = subprocess.run(
+        [sys.executable, "-m", "microhands", "live", "exp1", "--duration-s", "0.3",
+         "--no-realtime", "--out", str(tmp_path / "live.nc")],
+        capture_output=True, text=True, timeout=300,
+    )  # fmt: skip
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.splitlines()[0] == "the loop runs at normal priority (--no-realtime)"
+    assert (tmp_path / "live.nc").exists()
