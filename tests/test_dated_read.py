@@ -51,8 +51,7 @@ def test_a_device_whose_every_read_is_slow_is_read_once() -> None:
 
 
 def test_retries_are_bounded_when_every_read_after_the_first_stalls() -> None:
-    encoder = Encoder(stall_every=1)
-    encoder.stall_every = None
+    encoder = Encoder()
     dated_read(encoder.position_um)  # a fast first read sets the device's fastest
     encoder.stall_every = 1
     instant, value = dated_read(encoder.position_um)

@@ -15,15 +15,8 @@ EXP1 = Path(__file__).resolve().parents[1] / "src" / "microhands" / "scenarios" 
 
 
 def _allowed() -> bool:
-    if not hasattr(os, "sched_setscheduler"):
-        return False
-    policy, parameters = os.sched_getscheduler(0), os.sched_getparam(0)
-    try:
-        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(1))
-    except OSError:
-        return False
-    os.sched_setscheduler(0, policy, parameters)
-    return True
+    with real_time_scheduling(1) as line:
+        return line.startswith("real-time")
 
 
 @pytest.mark.skipif(not _allowed(), reason="this host does not allow SCHED_FIFO")
