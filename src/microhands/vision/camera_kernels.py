@@ -64,12 +64,24 @@ def _as_float64(typingctx: Any, bits: Any) -> tuple[Any, Any]:
     return sig, codegen
 
 
+@intrinsic
+def _as_int64(typingctx: Any, value: Any) -> tuple[Any, Any]:
+    """The int64 whose bit pattern is the IEEE-754 float64 ``value``."""
+    sig = types.int64(types.float64)
+
+    def codegen(context: Any, builder: Any, signature: Any, args: Any) -> Any:
+        return builder.bitcast(args[0], ir.IntType(64))
+
+    return sig, codegen
+
+
 # -- exp and the logistic function -------------------------------------------------------------
 
 _LOG2E = 1.4426950408889634  # 1 / ln 2
 _LN2_HI = 6.93147180369123816490e-01  # ln 2 in two parts (Cody and Waite)
 _LN2_LO = 1.90821492927058770002e-10
 _EXP_FLOOR = -708.0  # below: 0 (e^-708 = 3e-308; the reference's subnormals are irrelevant here)
+_ROUNDER = 6755399441055744.0  # 1.5 · 2^52: t + it rounds t to an integer kept in the low bits
 _C2, _C3, _C4, _C5, _C6, _C7, _C8, _C9, _C10, _C11, _C12, _C13 = (
     1.0 / math.factorial(n) for n in range(2, 14)
 )  # Taylor coefficients 1/n!
@@ -79,13 +91,16 @@ _C2, _C3, _C4, _C5, _C6, _C7, _C8, _C9, _C10, _C11, _C12, _C13 = (
 def _exp(x: float) -> float:
     """``e^x`` for ``x ≤ 0`` (within 1 ulp of the C library's), 0 below -708.
 
-    ``x = m ln 2 + r`` with ``|r| ≤ ln2/2``: ``e^x = 2^m e^r``, e^r by its Taylor polynomial of
+    ``x = k ln 2 + r`` with ``|r| ≤ ln2/2``: ``e^x = 2^k e^r``, e^r by its Taylor polynomial of
     degree 13 (truncation error 4e-18 relative). No table and no calls, so the loops that use it
     compile to vector instructions (a table lookup would need a gather, which the compiler does
-    not emit for this CPU class).
+    not emit for this CPU class). k is rounded by adding 1.5 · 2^52, which leaves it in the low
+    bits of the sum: 2^k is built from those bits by integer arithmetic, with no conversion
+    from float to integer (which AVX2 has only for single lanes).
     """
     y = max(x, _EXP_FLOOR)
-    k = math.floor(y * _LOG2E + 0.5)
+    shifted = y * _LOG2E + _ROUNDER  # the nearest integer k to y / ln 2, in the low bits
+    k = shifted - _ROUNDER
     r = (y - k * _LN2_HI) - k * _LN2_LO
     p = _C13
     p = p * r + _C12
@@ -101,7 +116,7 @@ def _exp(x: float) -> float:
     p = p * r + _C2
     p = p * r + 1.0
     p = p * r + 1.0
-    value = p * _as_float64((numba.int64(k) + 1023) << 52)
+    value = p * _as_float64((_as_int64(shifted) + 1023) << 52)  # 2^k: k + 1023 in [1, 1023]
     return value if x > _EXP_FLOOR else 0.0
 
 

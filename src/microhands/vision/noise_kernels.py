@@ -15,12 +15,14 @@ numba's default error model; the entry points release the GIL.
 from __future__ import annotations
 
 import math
+import platform
 from typing import Any
 
 import numba
 import numpy as np
-from llvmlite import ir
+from llvmlite import binding, ir
 from numba import types
+from numba.core import cgutils
 from numba.extending import intrinsic
 from numpy.typing import NDArray
 
@@ -93,6 +95,82 @@ def _negate_if(typingctx: Any, value: Any, bit: Any) -> tuple[Any, Any]:
         bits = builder.bitcast(args[0], i32)
         mask = builder.shl(builder.trunc(args[1], i32), ir.Constant(i32, 31))
         return builder.bitcast(builder.xor(bits, mask), ir.FloatType())
+
+    return sig, codegen
+
+
+def _compiles_for_avx2() -> bool:
+    """Whether numba compiles for a CPU with AVX2 (the host's, unless ``NUMBA_CPU_NAME`` /
+    ``NUMBA_CPU_FEATURES`` name another)."""
+    if platform.machine().lower() not in ("x86_64", "amd64"):
+        return False
+    if numba.config.CPU_NAME or numba.config.CPU_FEATURES:
+        return "+avx2" in (numba.config.CPU_FEATURES or "").split(",")
+    return bool(binding.get_host_cpu_features().get("avx2", False))
+
+
+AVX2_GATHERS = _compiles_for_avx2()
+"""Whether the ziggurat's first tries look their tables up with AVX2 gathers (eight at once),
+else one by one; the two give the same bits."""
+
+
+@intrinsic
+def _first_tries8(
+    typingctx: Any, draws: Any, values: Any, accepted: Any, wi: Any, ki: Any, at: Any
+) -> tuple[Any, Any]:
+    """:func:`_first_tries` on the eight draws from ``at``, the tables read by two AVX2 gathers
+    (``vgatherdps``, ``vpgatherdd``), which the compiler does not emit for this loop itself."""
+    expected = (draws, types.uint32), (values, types.float32), (accepted, types.uint8), (
+        wi, types.float32), (ki, types.uint32)  # fmt: skip
+    for array, dtype in expected:
+        if not (isinstance(array, types.Array) and array.ndim == 1 and array.layout == "C"
+                and array.dtype == dtype):  # fmt: skip
+            return None  # a typing error: the gathers read contiguous 32-bit entries
+    if not isinstance(at, types.Integer):
+        return None
+    sig = types.void(draws, values, accepted, wi, ki, at)
+
+    def codegen(context: Any, builder: Any, signature: Any, args: Any) -> Any:
+        i8, i32 = ir.IntType(8), ir.IntType(32)
+        v8i32, v8f32, v8i8 = (
+            ir.VectorType(i32, 8),
+            ir.VectorType(ir.FloatType(), 8),
+            ir.VectorType(i8, 8),
+        )
+        i8p = i8.as_pointer()
+        draws_a, values_a, accepted_a, wi_a, ki_a = (
+            context.make_array(t)(context, builder, v)
+            for t, v in zip(signature.args[:5], args[:5], strict=True)
+        )
+
+        def at_(array: Any, vector: Any) -> Any:
+            return builder.bitcast(builder.gep(array.data, [args[5]]), vector.as_pointer())
+
+        def splat(value: int) -> Any:
+            return ir.Constant(v8i32, [value] * 8)
+
+        gather_ps = cgutils.get_or_insert_function(
+            builder.module, ir.FunctionType(v8f32, [v8f32, i8p, v8i32, v8f32, i8]),
+            "llvm.x86.avx2.gather.d.ps.256",
+        )  # fmt: skip
+        gather_dd = cgutils.get_or_insert_function(
+            builder.module, ir.FunctionType(v8i32, [v8i32, i8p, v8i32, v8i32, i8]),
+            "llvm.x86.avx2.gather.d.d.256",
+        )  # fmt: skip
+        r = builder.load(at_(draws_a, v8i32), align=4)
+        idx = builder.and_(r, splat(0xFF))
+        rabs = builder.and_(builder.lshr(r, splat(9)), splat(0x7FFFFF))
+        sign = builder.shl(builder.and_(builder.lshr(r, splat(8)), splat(1)), splat(31))
+        every, scale = splat(-1), ir.Constant(i8, 4)  # all lanes; 4-byte entries
+        w = builder.call(gather_ps, [ir.Constant(v8f32, [0.0] * 8), builder.bitcast(wi_a.data, i8p),
+                                     idx, builder.bitcast(every, v8f32), scale])  # fmt: skip
+        k = builder.call(gather_dd, [splat(0), builder.bitcast(ki_a.data, i8p), idx, every, scale])
+        x = builder.fmul(builder.sitofp(rabs, v8f32), w)  # rabs < 2^23: exact, as float32(rabs)
+        x = builder.bitcast(builder.xor(builder.bitcast(x, v8i32), sign), v8f32)
+        builder.store(x, at_(values_a, v8f32), align=4)
+        builder.store(builder.zext(builder.icmp_unsigned("<", rabs, k), v8i8),
+                      at_(accepted_a, v8i8), align=1)  # fmt: skip
+        return context.get_dummy_value()
 
     return sig, codegen
 
@@ -173,7 +251,12 @@ def _first_tries(
 ) -> None:  # fmt: skip
     """The ziggurat's first try on each draw of [a, b): its value and whether it is accepted."""
     draws, values, accepted = halves[a:b], xs[a:b], flags[a:b]  # indices from 0: vectorises
-    for t in range(b - a):
+    start = 0
+    if AVX2_GATHERS:
+        while start + 8 <= b - a:
+            _first_tries8(draws, values, accepted, _WI, _KI, start)
+            start += 8
+    for t in range(start, b - a):
         r = np.int64(draws[t])
         idx = r & 0xFF
         rabs = (r >> 9) & 0x7FFFFF
