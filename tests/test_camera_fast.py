@@ -197,22 +197,35 @@ def test_the_compiled_ziggurat_is_numpys() -> None:
     assert noise_kernels._ziggurat(tail, halves, 0, 1)[1] == -1
 
 
+def _numpys_first_step(draws: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """NumPy's float32 ziggurat's first try on each draw: its value, and whether it is kept."""
+    r = draws.astype(np.int64)
+    rabs, idx = (r >> 9) & 0x7FFFFF, r & 0xFF
+    value = rabs.astype(np.float32) * noise_kernels._WI[idx]
+    return np.where((r >> 8) & 1, -value, value).astype(np.float32), rabs < noise_kernels._KI[idx]
+
+
+@pytest.mark.parametrize("gathers", [True, False])
 @pytest.mark.parametrize(("a", "b"), [(0, 640), (3, 620), (5, 12), (7, 7)])
-def test_the_first_tries_are_the_ziggurats_first_step(a: int, b: int) -> None:
-    """``_first_tries`` (eight at a time with AVX2 gathers where the CPU has them, the rest one
-    by one) gives, bit for bit, the first step of NumPy's float32 ziggurat on draws [a, b)."""
+def test_the_first_tries_are_the_ziggurats_first_step(gathers: bool, a: int, b: int) -> None:
+    """``_first_tries`` (eight at a time with AVX2 gathers where numba compiles for AVX2, as
+    here if ``AVX2_GATHERS``) and ``_first_tries_one_by_one`` on draws [a, b): the first step
+    of NumPy's float32 ziggurat bit for bit; ``_collect`` finds the rejected ones."""
     halves = np.random.default_rng(22).integers(0, 2**32, 700, dtype=np.uint64).astype(np.uint32)
     values = np.full(700, np.nan, dtype=np.float32)
     flags = np.full(708, 7, dtype=np.uint8)
-    noise_kernels._first_tries(halves, values, flags, a, b)
-    r = halves[a:b].astype(np.int64)
-    rabs, idx = (r >> 9) & 0x7FFFFF, r & 0xFF
-    value = rabs.astype(np.float32) * noise_kernels._WI[idx]
-    value = np.where((r >> 8) & 1, -value, value).astype(np.float32)
+    tries = noise_kernels._first_tries if gathers else noise_kernels._first_tries_one_by_one
+    tries(halves, values, flags, a, b)
+    value, kept = _numpys_first_step(halves[a:b])
     np.testing.assert_array_equal(values[a:b].view(np.uint32), value.view(np.uint32))
-    np.testing.assert_array_equal(flags[a:b], (rabs < noise_kernels._KI[idx]).astype(np.uint8))
+    np.testing.assert_array_equal(flags[a:b], kept.astype(np.uint8))
     assert np.isnan(values[:a]).all() and np.isnan(values[b:]).all()  # nothing else written
     assert (flags[:a] == 7).all() and (flags[b:] == 7).all()
+    rejects = np.full(b - a + 1, -1, dtype=np.int64)
+    count = noise_kernels._collect(flags, a, b, rejects, 0)
+    np.testing.assert_array_equal(rejects[:count], a + np.flatnonzero(~kept))
+    if b - a > 600:
+        assert count > 0  # there were rejected draws to find
 
 
 def test_compiled_normals_have_numpys_law() -> None:

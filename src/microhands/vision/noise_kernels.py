@@ -245,23 +245,34 @@ def _refill(halves: NDArray[np.uint32], cursor: IntArray, generator: NDArray[np.
 
 
 @numba.njit(cache=True)
-def _first_tries(
+def _first_tries_one_by_one(
     halves: NDArray[np.uint32], xs: NDArray[np.float32], flags: NDArray[np.uint8], a: int,
     b: int,
 ) -> None:  # fmt: skip
     """The ziggurat's first try on each draw of [a, b): its value and whether it is accepted."""
     draws, values, accepted = halves[a:b], xs[a:b], flags[a:b]  # indices from 0: vectorises
-    start = 0
-    if AVX2_GATHERS:
-        while start + 8 <= b - a:
-            _first_tries8(draws, values, accepted, _WI, _KI, start)
-            start += 8
-    for t in range(start, b - a):
+    for t in range(b - a):
         r = np.int64(draws[t])
         idx = r & 0xFF
         rabs = (r >> 9) & 0x7FFFFF
         values[t] = _negate_if(np.float32(rabs) * _WI[idx], (r >> 8) & 1)
         accepted[t] = rabs < _KI[idx]
+
+
+@numba.njit(cache=True)
+def _first_tries(
+    halves: NDArray[np.uint32], xs: NDArray[np.float32], flags: NDArray[np.uint8], a: int,
+    b: int,
+) -> None:  # fmt: skip
+    """:func:`_first_tries_one_by_one`, eight draws at a time by :func:`_first_tries8` where
+    numba compiles for AVX2 (:data:`AVX2_GATHERS`), the rest one by one."""
+    start = a
+    if AVX2_GATHERS:
+        draws, values, accepted = halves[a:b], xs[a:b], flags[a:b]
+        while start + 8 <= b:
+            _first_tries8(draws, values, accepted, _WI, _KI, start - a)
+            start += 8
+    _first_tries_one_by_one(halves, xs, flags, start, b)
 
 
 @numba.njit(cache=True)
