@@ -675,11 +675,11 @@ def render(
 ) -> NDArray:
     """One bright-field frame of the FOV: :func:`transmission` exposed by :func:`expose`.
 
-    Computed in compiled code, near the bodies only: ≈ 1.7 ms for the paper's scenes at
-    640 × 480 px (``benchmarks/camera_bench.py``). Its noise-free part is
-    :func:`render_reference`'s to ~1e-14 and its noise has the same law, drawn as described in
-    :func:`expose` (with another bit generator than PCG64 the frame is the reference's but for
-    about one pixel in 10⁴, one grey level apart).
+    Computed in compiled code, near the bodies only: ≈ 2 ms for the paper's scenes at
+    640 × 480 px (``benchmarks/camera_bench.py``: 1.93–2.30 ms median on 2026-12-18). Its
+    noise-free part is :func:`render_reference`'s to ~1e-14 and its noise has the same law,
+    drawn as described in :func:`expose` (with another bit generator than PCG64 the frame is
+    the reference's but for about one pixel in 10⁴, one grey level apart).
 
     Parameters
     ----------

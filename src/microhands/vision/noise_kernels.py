@@ -8,6 +8,12 @@ generator is then advanced past the words used. Same law as
 ``Generator.standard_normal(dtype=np.float32)``, not the same order. Other bit generators: NumPy
 draws the normals and passes them in. The exposure's arithmetic is float32 (:func:`_adu32`).
 
+Where numba compiles for a CPU with AVX2 (:data:`AVX2_GATHERS`, decided at import from the CPU
+numba targets), the ziggurat's first tries read its tables eight at a time with the CPU's gather
+instructions (:func:`_first_tries8`), which the compiler does not emit for that loop: a third
+less time for the first tries, the same bits as one by one. numba's cache is kept per CPU, so a
+cache made on one machine is not loaded on another.
+
 The random-number kernels are compiled without the contraction of multiply-adds and with
 numba's default error model; the entry points release the GIL.
 """
