@@ -79,3 +79,42 @@ def test_no_realtime_keeps_the_loop_at_normal_priority_and_says_so(tmp_path: Pat
     assert done.returncode == 0, done.stderr
     assert done.stdout.splitlines()[0] == "the loop runs at normal priority (--no-realtime)"
     assert (tmp_path / "live.nc").exists()
+
+
+@pytest.mark.skipif(not _allowed(), reason="this host does not allow SCHED_FIFO")
+def test_the_warm_ups_run_at_normal_priority_and_only_the_loop_in_real_time() -> None:
+    """``run_live(scheduling=…)`` enters it after the controller's warm-up (which may compile
+    for seconds) and before the camera starts; every step of the loop runs under SCHED_FIFO;
+    normal priority after."""
+    from microhands.control.simple import HoldController
+    from microhands.rig.live import LiveSpec, run_live
+    from microhands.rig.session import virtual_session
+    from microhands.scenario import load_scenario
+
+    class Watched(HoldController):
+        def __init__(self) -> None:
+            super().__init__()
+            self.warm_up_policy: list[int] = []
+            self.step_policies: list[int] = []
+
+        def warm_up(self) -> None:
+            self.warm_up_policy.append(os.sched_getscheduler(0))
+
+        def step(self, measurement):  # type: ignore[no-untyped-def]
+            self.step_policies.append(os.sched_getscheduler(0))
+            return super().step(measurement)
+
+    before = os.sched_getscheduler(0)
+    controller = Watched()
+    made = virtual_session(load_scenario(EXP1).to_setup())
+    try:
+        record = run_live(made.live, controller, LiveSpec(duration_s=0.3),
+                          scheduling=real_time_scheduling())  # fmt: skip
+    finally:
+        made.virtual.close()
+    assert controller.warm_up_policy == [before]
+    assert before != os.SCHED_FIFO
+    # the warm-up's twin step is a copy's; these are the loop's
+    assert len(controller.step_policies) >= len(record.frame_index) >= 5
+    assert set(controller.step_policies) == {os.SCHED_FIFO}
+    assert os.sched_getscheduler(0) == before

@@ -5,6 +5,7 @@ truth."""
 from __future__ import annotations
 
 import contextlib
+from collections.abc import Iterator
 from pathlib import Path
 from typing import TYPE_CHECKING, Annotated
 
@@ -138,6 +139,14 @@ def _open_rig(
     return live_rig, None, core.unloadAllDevices
 
 
+@contextlib.contextmanager
+def _announced(scheduling: contextlib.AbstractContextManager[str]) -> Iterator[str]:
+    """``scheduling`` entered, its policy printed as the run's first line."""
+    with scheduling as policy:
+        typer.echo(f"the loop runs at {policy}")
+        yield policy
+
+
 def _live_run(
     setup: SimulationSetup,
     controller: Controller,
@@ -148,7 +157,8 @@ def _live_run(
     realtime: bool = True,
 ) -> tuple[LiveRecord, VirtualRig | None]:
     """The body of ``live``: warm-up, the loop (under real-time scheduling where allowed, set
-    before its threads start so they inherit it), the record written as it goes."""
+    after the warm-ups and before its threads start, so they inherit it and no compilation
+    runs at real-time priority), the record written as it goes."""
     from microhands.rig.live import LiveSpec, run_live
     from microhands.rig.realtime import real_time_scheduling
     from microhands.rig.record import LiveRecord
@@ -164,10 +174,8 @@ def _live_run(
     scheduling = (real_time_scheduling() if realtime
                   else contextlib.nullcontext("normal priority (--no-realtime)"))  # fmt: skip
     try:
-        with scheduling as policy:
-            typer.echo(f"the loop runs at {policy}")
-            run_live(live_rig, controller, LiveSpec(duration_s=wall_s), record,
-                     recorder.on_frame, check=signals.raise_if_set)  # fmt: skip
+        run_live(live_rig, controller, LiveSpec(duration_s=wall_s), record, recorder.on_frame,
+                 check=signals.raise_if_set, scheduling=_announced(scheduling))  # fmt: skip
     except Exception as error:  # a device fault: the rig is safe, the record is written below
         record.stop_reason = record.stop_reason or f"{type(error).__name__}: {error}"
         if virtual is not None and virtual.failure is not None:

@@ -32,6 +32,7 @@ the run's ``stop_reason``, and re-raises after the record is returned to the cal
 
 from __future__ import annotations
 
+import contextlib
 import copy
 import dataclasses
 import gc
@@ -39,7 +40,9 @@ import math
 import time
 from collections import deque
 from collections.abc import Callable
+from contextlib import AbstractContextManager
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -147,13 +150,17 @@ def run_live(
     record: LiveRecord | None = None,
     on_frame: Callable[[LiveRecord], None] | None = None,
     check: Callable[[], None] | None = None,
+    scheduling: AbstractContextManager[Any] | None = None,
 ) -> LiveRecord:
     """Run the loop for ``spec.duration_s``; see the module notes. ``record`` (if given) is
     filled as the run goes, so a caller keeps what was recorded when an exception escapes;
     ``on_frame(record)`` is called after every recorded frame (to write the record as it goes,
     :mod:`microhands.rig.recording`: it must take microseconds, not milliseconds); ``check()``
     is called once per frame and may raise to stop the run (signals: :class:`microhands.cli.exits.
-    DeferredSignals`), so a stop lands between frames, never inside a device call."""
+    DeferredSignals`), so a stop lands between frames, never inside a device call.
+    ``scheduling`` (:func:`microhands.rig.realtime.real_time_scheduling`) is entered after the
+    warm-ups, which may compile, and just before the camera starts, so the threads the camera
+    and a virtual rig start inherit it; it is left once the rig is in its safe state."""
     record = LiveRecord() if record is None else record
     period = rig.description.control_period_s
     fov = np.asarray(rig.description.fov_um, dtype=float)
@@ -180,76 +187,77 @@ def run_live(
     max_step_um = trap_step_limit_um(rig, spec)
     start = None
     warm_up_detection()
-    collecting = gc.isenabled()
-    gc.collect()
-    gc.disable()  # the loop makes no reference cycles; a collector pause would cost frames
-    try:
-        rig.camera.start()
-        while True:
-            frame = rig.camera.next_frame(spec.frame_timeout_s)
-            if check is not None:
-                check()
-            start = frame.shows_s if start is None else start
-            time_s = frame.shows_s - start  # the controller's clock: the instants frames show
-            if time_s > spec.duration_s:
-                break
-            z, z_dot = stage_at(rig.stage, frame.shows_s)
-            if background is None:  # the set-up frame: illumination, a whole-frame detection
-                background = fit_background(frame.image, rig.detector.background_block_px)
-                setting_up = True
-            else:
-                setting_up = False
-            found = _detect(rig, spec, frame.image, background, measurement, reach_object,
-                            incomplete >= FALLBACK_AFTER_FRAMES)  # fmt: skip
-            seen_all = len(found.bead_positions_px) >= n_beads and len(
-                found.object_positions_px
-            ) >= len(rig.first.object_position_um)
-            incomplete = 0 if seen_all else incomplete + 1
-            seen = found.to_fov_um(rig.detector.pixel_size_um)
-            if seen.object_semi_axes_um.size:
-                reach_object = max(reach_object, float(seen.object_semi_axes_um.max()))
-            in_force = next(q for acts_s, q in reversed(patterns) if acts_s <= frame.shows_s)
-            tracked = tracker.update(frame.index, time_s, seen, z, z_dot, in_force + z)
-            if any(e.kind == "identity_lost" for e in tracker.events):
-                raise DeviceError("tracking lost a fingertip's identity")
-            measurement = tracked.to_measurement()
-            if setting_up:  # no command from it; the record and its deadlines start after it
-                continue
-            command = controller.step(measurement)
-            traps = np.asarray(command.trap_position_fov_um, dtype=float)
-            inside = np.clip(traps, 0.0, fov)
-            record.clamped_traps += int(np.any(inside != traps, axis=1).sum())
-            inside, slowed = limit_trap_steps(inside, sent, max_step_um)
-            record.speed_limited_traps += slowed
-            velocity = rig.drive.velocity_setpoint(command.stage_input_pN, velocity, period)
-            velocity, stopped = limit_stage(velocity, z, rig.stage_range_um, period)
-            record.stage_limited_frames += int(stopped)
-            late = time.monotonic() > frame.timestamp_s + period
-            if not late:
-                rig.traps.set_positions(inside)
-                patterns.append((time.monotonic() + rig.traps.latency_s, inside))
-                rig.stage.set_velocity_um_s(velocity)
-                sent = inside
-            record.frame_index.append(frame.index)
-            record.acquired_s.append(frame.timestamp_s)
-            record.latency_s.append(time.monotonic() - frame.timestamp_s)
-            record.missed.append(late)
-            record.measurement.append(measurement)
-            record.command.append(dataclasses.replace(command, trap_position_fov_um=inside))
-            if on_frame is not None:
-                on_frame(record)
-    except BaseException as error:
-        interrupt = _interrupt_behind(error)
-        record.stop_reason = f"{type(interrupt or error).__name__}: {interrupt or error}"
+    with scheduling if scheduling is not None else contextlib.nullcontext():
+        collecting = gc.isenabled()
+        gc.collect()
+        gc.disable()  # the loop makes no reference cycles; a collector pause would cost frames
+        try:
+            rig.camera.start()
+            while True:
+                frame = rig.camera.next_frame(spec.frame_timeout_s)
+                if check is not None:
+                    check()
+                start = frame.shows_s if start is None else start
+                time_s = frame.shows_s - start  # the controller's clock: the instants frames show
+                if time_s > spec.duration_s:
+                    break
+                z, z_dot = stage_at(rig.stage, frame.shows_s)
+                if background is None:  # the set-up frame: illumination, a whole-frame detection
+                    background = fit_background(frame.image, rig.detector.background_block_px)
+                    setting_up = True
+                else:
+                    setting_up = False
+                found = _detect(rig, spec, frame.image, background, measurement, reach_object,
+                                incomplete >= FALLBACK_AFTER_FRAMES)  # fmt: skip
+                seen_all = len(found.bead_positions_px) >= n_beads and len(
+                    found.object_positions_px
+                ) >= len(rig.first.object_position_um)
+                incomplete = 0 if seen_all else incomplete + 1
+                seen = found.to_fov_um(rig.detector.pixel_size_um)
+                if seen.object_semi_axes_um.size:
+                    reach_object = max(reach_object, float(seen.object_semi_axes_um.max()))
+                in_force = next(q for acts_s, q in reversed(patterns) if acts_s <= frame.shows_s)
+                tracked = tracker.update(frame.index, time_s, seen, z, z_dot, in_force + z)
+                if any(e.kind == "identity_lost" for e in tracker.events):
+                    raise DeviceError("tracking lost a fingertip's identity")
+                measurement = tracked.to_measurement()
+                if setting_up:  # no command from it; the record and its deadlines start after it
+                    continue
+                command = controller.step(measurement)
+                traps = np.asarray(command.trap_position_fov_um, dtype=float)
+                inside = np.clip(traps, 0.0, fov)
+                record.clamped_traps += int(np.any(inside != traps, axis=1).sum())
+                inside, slowed = limit_trap_steps(inside, sent, max_step_um)
+                record.speed_limited_traps += slowed
+                velocity = rig.drive.velocity_setpoint(command.stage_input_pN, velocity, period)
+                velocity, stopped = limit_stage(velocity, z, rig.stage_range_um, period)
+                record.stage_limited_frames += int(stopped)
+                late = time.monotonic() > frame.timestamp_s + period
+                if not late:
+                    rig.traps.set_positions(inside)
+                    patterns.append((time.monotonic() + rig.traps.latency_s, inside))
+                    rig.stage.set_velocity_um_s(velocity)
+                    sent = inside
+                record.frame_index.append(frame.index)
+                record.acquired_s.append(frame.timestamp_s)
+                record.latency_s.append(time.monotonic() - frame.timestamp_s)
+                record.missed.append(late)
+                record.measurement.append(measurement)
+                record.command.append(dataclasses.replace(command, trap_position_fov_um=inside))
+                if on_frame is not None:
+                    on_frame(record)
+        except BaseException as error:
+            interrupt = _interrupt_behind(error)
+            record.stop_reason = f"{type(interrupt or error).__name__}: {interrupt or error}"
+            _safe_state(rig)
+            if interrupt is not None:  # a signal that a device library wrapped in its own error
+                raise interrupt from None
+            raise
+        finally:
+            rig.camera.stop()
+            if collecting:
+                gc.enable()
         _safe_state(rig)
-        if interrupt is not None:  # a signal that a device library wrapped in its own error
-            raise interrupt from None
-        raise
-    finally:
-        rig.camera.stop()
-        if collecting:
-            gc.enable()
-    _safe_state(rig)
     return record
 
 
