@@ -27,6 +27,7 @@ from __future__ import annotations
 import math
 import threading
 import time
+from array import array
 from collections import deque
 from dataclasses import dataclass
 from typing import Literal
@@ -144,9 +145,10 @@ class VirtualRig:
         """Ticks advanced without a frame: the host was too late to render them."""
         self.worst_lateness_s = 0.0
         """Largest delay of a tick's work behind its instant on the clock."""
-        self.render_s: list[float] = []
-        """Wall time of every render (the virtual camera's cost on this host), s."""
-        self.advance_s: list[float] = []
+        self.render_s: array[float] = array("d")
+        """Wall time of every render (the virtual camera's cost on this host), s: 8 bytes a
+        frame (6 MB an hour at 210 frames/s)."""
+        self.advance_s: array[float] = array("d")
         """Wall time of every tick's physics (one frame of the plant), s."""
 
     # -- the clock ---------------------------------------------------------------------------
