@@ -266,19 +266,22 @@ def _first_tries_one_by_one(
 
 
 @numba.njit(cache=True)
-def _first_tries(
+def _first_tries_gathered(
     halves: NDArray[np.uint32], xs: NDArray[np.float32], flags: NDArray[np.uint8], a: int,
     b: int,
 ) -> None:  # fmt: skip
-    """:func:`_first_tries_one_by_one`, eight draws at a time by :func:`_first_tries8` where
-    numba compiles for AVX2 (:data:`AVX2_GATHERS`), the rest one by one."""
+    """:func:`_first_tries_one_by_one`, eight draws at a time by :func:`_first_tries8`, the
+    rest one by one (compiled only where numba compiles for AVX2)."""
     start = a
-    if AVX2_GATHERS:
-        draws, values, accepted = halves[a:b], xs[a:b], flags[a:b]
-        while start + 8 <= b:
-            _first_tries8(draws, values, accepted, _WI, _KI, start - a)
-            start += 8
+    draws, values, accepted = halves[a:b], xs[a:b], flags[a:b]
+    while start + 8 <= b:
+        _first_tries8(draws, values, accepted, _WI, _KI, start - a)
+        start += 8
     _first_tries_one_by_one(halves, xs, flags, start, b)
+
+
+_first_tries = _first_tries_gathered if AVX2_GATHERS else _first_tries_one_by_one
+"""The first tries as this CPU computes them fastest (:data:`AVX2_GATHERS`); the same bits."""
 
 
 @numba.njit(cache=True)
