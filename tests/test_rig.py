@@ -91,10 +91,11 @@ def test_the_virtual_devices_stand_behind_the_protocols_and_micromanager(session
 
 
 def test_a_host_too_slow_to_render_every_frame_drops_frames_and_keeps_the_clock(session) -> None:
-    """Renders that take 1.5 periods: the physics still ticks on the wall clock, the ticks
-    late to render are dropped frames (counted), and a frame shows a state no older than the
-    half-period slack plus its own render; rendering every tick would fall a third of the run
-    behind."""
+    """Renders that take over 1.5 periods: the physics still ticks on the wall clock, once a
+    period (the camera renders on its own thread, so no tick waits for a render), the ticks
+    the camera is too late for are dropped frames (counted), and a frame shows a state no
+    older than the half-period slack plus its own render; rendering every tick would fall a
+    third of the run behind."""
     from microhands.rig.virtual import RENDER_SLACK_PERIODS
 
     virtual, period = session.virtual, session.virtual.period_s
@@ -104,14 +105,15 @@ def test_a_host_too_slow_to_render_every_frame_drops_frames_and_keeps_the_clock(
         began = time.monotonic()
         time.sleep(1.5 * period)
         image = fast(truth)
-        took[virtual._tick] = time.monotonic() - began  # the tick this render is for
+        took[round(truth.time_s / period)] = time.monotonic() - began  # this render's tick
         return image
 
-    plant, advanced = virtual._plant, []
+    plant, advanced, starts = virtual._plant, [], []
     step = plant.advance
 
     def timed_advance(command, time_s):
         began = time.monotonic()
+        starts.append(began)
         report = step(command, time_s)
         advanced.append(time.monotonic() - began)
         return report
@@ -126,23 +128,57 @@ def test_a_host_too_slow_to_render_every_frame_drops_frames_and_keeps_the_clock(
     camera.stop()
     ticks = frames[-1].index - frames[0].index
     assert ticks >= 0.8 * elapsed / period  # the clock kept (rendering each: 1/1.5 of it)
+    # the physics once a period: no tick waited for a render (in line, every rendered tick
+    # would take a render and a physics step, over 1.5 periods)
+    spacing = np.diff(starts[len(starts) // 4 :])
+    assert 0.9 * period < np.median(spacing) < 1.1 * period
+    assert np.percentile(spacing, 90) < 1.5 * period
     assert virtual.unrendered_frames >= ticks / 3
     # shown at its tick's instant, arrived after the slack and its render, and two hand-offs of
     # the interpreter between threads (before the render, to queue it), each up to a switch
     # interval on a busy host
     handoffs = 2 * sys.getswitchinterval()
-    # a tick starts late by at most a render and a physics step after one started in time
-    worst = RENDER_SLACK_PERIODS * period + max(took.values()) + max(advanced) - period
+    # a tick's physics starts late by at most the physics step before it, a render by at most
+    # the render before it (the camera busy with an older tick)
+    worst = max(max(took.values()), max(advanced))
     assert virtual.worst_lateness_s < worst + handoffs
     for frame in frames:
         age = frame.timestamp_s - frame.shows_s
         assert age <= RENDER_SLACK_PERIODS * period + took[frame.index] + handoffs, frame.index
     gaps = np.diff([f.index for f in frames])
-    assert gaps.min() >= 2  # a frame took 1.5 periods: the next tick was never on time
+    # a render took over 1.5 periods: when the camera is free, the tick after the one it
+    # rendered is more than the half-period slack old
+    assert gaps.min() >= 2
     # the rig times its renders (each delivered frame's before it is queued), each at least
     # the 1.5 periods slept
     assert len(virtual.render_s) >= len(frames)
     assert min(virtual.render_s) >= 1.5 * period
+
+
+@pytest.mark.parametrize("part", ["the physics", "the camera"])
+def test_a_failing_thread_of_the_virtual_rig_stops_it_and_the_camera_says_which(
+    session, part
+) -> None:
+    """A render or a physics step that raises: both threads stop, and the camera's next call
+    raises a device error naming the part and the cause (the loop then stops safely)."""
+    virtual = session.virtual
+
+    def broken(*args):
+        raise RuntimeError("out of cheese")
+
+    if part == "the camera":
+        virtual._render = broken
+    else:
+        virtual._plant.advance = broken
+    camera = virtual.camera()
+    camera.start()
+    with pytest.raises(DeviceError, match=f"virtual rig: {part} failed: out of cheese"):
+        for _ in range(5):
+            camera.next_frame(1.0)
+    deadline = time.monotonic() + 2.0
+    while virtual.running and time.monotonic() < deadline:
+        time.sleep(0.01)
+    assert not virtual.running and virtual.failed_part == part
 
 
 def test_a_short_live_run_records_every_frame_and_stops_safely(session) -> None:

@@ -179,7 +179,7 @@ def _live_run(
     except Exception as error:  # a device fault: the rig is safe, the record is written below
         record.stop_reason = record.stop_reason or f"{type(error).__name__}: {error}"
         if virtual is not None and virtual.failure is not None:
-            record.stop_reason += f" (the virtual rig's physics: {virtual.failure})"
+            record.stop_reason += f" (the virtual rig, {virtual.failed_part}: {virtual.failure})"
     finally:
         close()
         recorder.close(record)

@@ -1,16 +1,19 @@
 """The virtual rig: the physics simulator advanced in wall-clock time behind the device seams.
 
-A background thread advances the plant (contact + Brownian by default) one camera period at a
-time, paced by ``time.monotonic``: at each tick it holds the latest trap and stage commands
-(zero-order hold, as a real device does between updates), advances the physics by one frame,
-renders the true state with the synthetic camera and queues the image with its timestamp. A
-consumer that falls behind loses the oldest frames (a camera's ring buffer); the frame index
-shows the gaps.
+A background thread, the clock, advances the plant (contact + Brownian by default) one camera
+period at a time, paced by ``time.monotonic``: at each tick it holds the latest trap and stage
+commands (zero-order hold, as a real device does between updates), hands the true state to the
+camera and advances the physics by one frame. The camera is a second thread, as a real camera's
+readout is its own hardware: it renders the state it was handed with the synthetic camera and
+queues the image with its timestamp, while the clock goes on with the physics; a tick then costs
+the longer of a render and a physics step, not their sum. A consumer that falls behind loses the
+oldest frames (a camera's ring buffer); the frame index shows the gaps.
 
-The physics keeps the wall clock, as the sample does: a tick whose work starts more than
-:data:`RENDER_SLACK_PERIODS` of a period after its instant (a host too slow to render every frame,
-a stall) is advanced but not rendered, a frame the camera drops
-(:attr:`VirtualRig.unrendered_frames`, :attr:`VirtualRig.worst_lateness_s`). A rig that rendered
+The physics keeps the wall clock, as the sample does. A tick is a frame the camera drops
+(:attr:`VirtualRig.unrendered_frames`, :attr:`VirtualRig.worst_lateness_s`) when its render would
+start more than :data:`RENDER_SLACK_PERIODS` of a period after its instant: the clock itself was
+that late, or the camera was still rendering an earlier tick (a host too slow to render every
+frame, a stall); the camera always renders the newest state it was handed. A rig that rendered
 every tick however late would run ever further behind the clock its encoder and its commands keep:
 on a host where a render takes most of a period the frames came to show states a quarter of a
 second old. Commands reach the plant after the trap device's ``latency_s`` (plus a uniform jitter
@@ -50,8 +53,17 @@ POSITION_SERVO_FRAMES = 3
 RING_BUFFER_FRAMES = 8
 """Frames the virtual camera keeps for a consumer that is late."""
 RENDER_SLACK_PERIODS = 0.5
-"""A tick is rendered only if its work starts within this fraction of a period of its instant;
+"""A tick is rendered only if its render starts within this fraction of a period of its instant;
 later ones are advanced unrendered (dropped frames), so the physics keeps the wall clock."""
+
+
+@dataclass(frozen=True, slots=True)
+class _RenderJob:
+    """A tick handed from the clock to the camera: its index, true state and wall instant."""
+
+    index: int
+    truth: Measurement
+    shows_s: float
 
 
 @dataclass(frozen=True, kw_only=True, slots=True)
@@ -128,6 +140,11 @@ class VirtualRig:
         self._lock = threading.Lock()
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
+        self._camera_thread: threading.Thread | None = None
+        self._job: _RenderJob | None = None
+        """The newest tick handed to the camera and not yet taken (one slot: a newer tick
+        replaces it, and the replaced one is a dropped frame)."""
+        self._jobs = threading.Condition()
         self._tick = 0
         self._tick_wall_s = 0.0
         self._drive = StageDrive(mass_pN_s2_per_um=tuple(self._stage_mass),
@@ -136,6 +153,8 @@ class VirtualRig:
         """(tick instant, z, ż, u in force): where the encoder's position between ticks comes
         from, replaced whole (one reference) so a reader never mixes two ticks."""
         self._failure: BaseException | None = None
+        self.failed_part = ""
+        """Which thread failed: ``the physics`` (the clock) or ``the camera`` (a render)."""
         self.truth: list[Measurement] = []
         """The true state at every tick, in order."""
         self.events: list[Event] = []
@@ -144,7 +163,8 @@ class VirtualRig:
         self.unrendered_frames = 0
         """Ticks advanced without a frame: the host was too late to render them."""
         self.worst_lateness_s = 0.0
-        """Largest delay of a tick's work behind its instant on the clock."""
+        """Largest delay of a tick's work (its physics, or its render's start) behind its
+        instant on the clock."""
         self.render_s: array[float] = array("d")
         """Wall time of every render (the virtual camera's cost on this host), s: 8 bytes a
         frame (6 MB an hour at 210 frames/s)."""
@@ -167,29 +187,55 @@ class VirtualRig:
 
     @property
     def running(self) -> bool:
-        """The clock is going (started, not closed, the physics has not failed)."""
-        thread = self._thread
-        return thread is not None and thread.is_alive() and not self._stop.is_set()
+        """The clock and the camera are going (started, not closed, nothing has failed)."""
+        threads = (self._thread, self._camera_thread)
+        return all(t is not None and t.is_alive() for t in threads) and not self._stop.is_set()
 
     @property
     def failure(self) -> BaseException | None:
-        """What stopped the clock's thread, if the physics failed."""
+        """What stopped the rig's threads, if the physics or the renderer failed."""
         return self._failure
 
     def start(self) -> None:
-        """Start the clock (idempotent)."""
+        """Start the clock and the camera (idempotent)."""
         if self._thread is None:
+            self._camera_thread = threading.Thread(target=self._camera_run, name="virtual-camera",
+                                                   daemon=True)  # fmt: skip
+            self._camera_thread.start()
             self._thread = threading.Thread(target=self._run, name="virtual-rig", daemon=True)
             self._thread.start()
 
     def close(self) -> None:
-        """Stop the clock and wait for the thread."""
+        """Stop the clock and the camera and wait for their threads."""
         self._stop.set()
-        if self._thread is not None:
-            self._thread.join(timeout=5.0)
-            self._thread = None
+        with self._jobs:
+            self._jobs.notify_all()
+        for thread in (self._thread, self._camera_thread):
+            if thread is not None:
+                thread.join(timeout=5.0)
+        self._thread = self._camera_thread = None
+
+    def _failed(self, error: BaseException, part: str) -> None:
+        """Stop both threads on the first failure and wake whoever waits for a frame."""
+        if self._failure is None:
+            self._failure, self.failed_part = error, part
+        self._stop.set()
+        with self._jobs:
+            self._jobs.notify_all()
+        with self._ready:
+            self._ready.notify_all()
+
+    def _dropped(self) -> None:
+        with self._lock:
+            self.unrendered_frames += 1
+
+    def _late(self, lateness_s: float) -> None:
+        with self._lock:
+            self.worst_lateness_s = max(self.worst_lateness_s, lateness_s)
 
     def _run(self) -> None:
+        """The clock: every tick, the commands due, the state to the camera, one frame of
+        physics."""
         start = time.monotonic()
         try:
             while not self._stop.is_set():
@@ -200,18 +246,16 @@ class VirtualRig:
                 now = time.monotonic()
                 self._apply_due_commands(now, truth)
                 late = now - self._tick_wall_s
-                self.worst_lateness_s = max(self.worst_lateness_s, late)
+                self._late(late)
                 if late <= RENDER_SLACK_PERIODS * self.period_s:
-                    image = self._render(truth)
-                    self.render_s.append(time.monotonic() - now)
-                    with self._ready:
-                        # it shows the state of this tick; it arrives once rendered (readout)
-                        self._frames.append(Frame(image=image, timestamp_s=time.monotonic(),
-                                                  index=self._tick,
-                                                  exposure_s=self._tick_wall_s))  # fmt: skip
-                        self._ready.notify_all()
+                    job = _RenderJob(self._tick, truth, self._tick_wall_s)
+                    with self._jobs:
+                        replaced, self._job = self._job, job
+                        self._jobs.notify()
+                    if replaced is not None:  # the camera was still busy with an older tick
+                        self._dropped()
                 else:
-                    self.unrendered_frames += 1
+                    self._dropped()
                 with self._lock:
                     command = self._command
                 began = time.monotonic()
@@ -225,9 +269,34 @@ class VirtualRig:
                 if delay > 0:
                     self._stop.wait(delay)
         except BaseException as error:
-            self._failure = error
-            with self._ready:
-                self._ready.notify_all()
+            self._failed(error, "the physics")
+
+    def _camera_run(self) -> None:
+        """The camera: render the newest tick handed over, unless its instant is more than the
+        slack ago; queue the frame (it shows that tick's state; it arrives once rendered, the
+        readout)."""
+        try:
+            while True:
+                with self._jobs:
+                    while self._job is None and not self._stop.is_set():
+                        self._jobs.wait()
+                    if self._stop.is_set():
+                        return
+                    job, self._job = self._job, None
+                began = time.monotonic()
+                late = began - job.shows_s
+                self._late(late)
+                if late > RENDER_SLACK_PERIODS * self.period_s:
+                    self._dropped()
+                    continue
+                image = self._render(job.truth)
+                self.render_s.append(time.monotonic() - began)
+                with self._ready:
+                    self._frames.append(Frame(image=image, timestamp_s=time.monotonic(),
+                                              index=job.index, exposure_s=job.shows_s))  # fmt: skip
+                    self._ready.notify_all()
+        except BaseException as error:
+            self._failed(error, "the camera")
 
     def _render(self, truth: Measurement) -> NDArray:
         return self._render_with(truth, self._camera_rng)
@@ -271,7 +340,7 @@ class VirtualRig:
         with self._ready:
             while True:
                 if self._failure is not None:
-                    raise DeviceError(f"virtual rig: the physics failed: {self._failure}")
+                    raise DeviceError(f"virtual rig: {self.failed_part} failed: {self._failure}")
                 for frame in self._frames:
                     if frame.index > after_index:
                         return frame
