@@ -107,3 +107,62 @@ def test_the_search_window_holds_every_body_with_an_even_corner(scene) -> None:
     full = detect(image, detector, background)
     window = detect_window(image, (slice(100, 400), slice(0, 640)), detector, background)
     assert _nearest_error(window.bead_positions_px, full.bead_positions_px).max() < 1e-6
+
+
+def _dark_moments_in_the_square(image, surface, centre, angle, axes, margin, threshold, beads,
+                                bead_r):  # fmt: skip
+    """The kernel's definition over its whole bounding square, in NumPy: the dark pixels in the
+    grown ellipse, outside every bead's disc; (count, centroid, covariance + 1/12)."""
+    (cx, cy), (a, b) = centre, (axes[0] + margin, axes[1] + margin)
+    ny, nx = image.shape
+    x0, x1 = max(int(cx - a) - 1, 0), min(int(cx + a) + 2, nx)
+    y0, y1 = max(int(cy - a) - 1, 0), min(int(cy + a) + 2, ny)
+    j, i = np.mgrid[y0:y1, x0:x1].astype(float)
+    dx, dy = i - cx, j - cy
+    c, s = np.cos(angle), np.sin(angle)
+    u, v = dx * c + dy * s, -dx * s + dy * c
+    inside = (u / a) ** 2 + (v / b) ** 2 <= 1.0
+    dark = image[y0:y1, x0:x1].astype(np.float32) / surface[y0:y1, x0:x1] < threshold
+    masked = np.zeros_like(inside)
+    for bx, by in beads:
+        masked |= (i - bx) ** 2 + (j - by) ** 2 <= bead_r**2
+    keep = inside & dark & ~masked
+    x, y = i[keep], j[keep]
+    count = float(keep.sum())
+    if count == 0:
+        return np.zeros(6)
+    mx, my = x.mean(), y.mean()
+    return np.array([count, mx, my, np.mean(x * x) - mx * mx + 1 / 12, np.mean(x * y) - mx * my,
+                     np.mean(y * y) - my * my + 1 / 12])  # fmt: skip
+
+
+def test_the_dark_moments_count_the_pixels_of_the_whole_square() -> None:
+    """The kernel tests only the pixels of each row's interval of the grown ellipse (and the
+    beads that reach its square): the same pixels as the whole bounding square, on elongated,
+    turned, clipped and nearly round ellipses with beads in and around them."""
+    from microhands.vision.local_detection import _dark_moments
+
+    rng = np.random.default_rng(7)
+    image = rng.integers(0, 4096, size=(240, 320)).astype(np.uint16)
+    surface = rng.uniform(1500.0, 2500.0, size=image.shape).astype(np.float32)
+    threshold = np.float32(1.2)
+    cases = 0
+    for _ in range(60):
+        centre = rng.uniform([-20.0, -20.0], [340.0, 260.0])
+        major = rng.uniform(3.0, 80.0)
+        axes = np.array([major, major * rng.uniform(0.15, 1.0)])
+        angle = rng.uniform(-np.pi, np.pi)
+        margin = rng.uniform(0.0, 8.0)
+        beads = centre + rng.uniform(-1.5, 1.5, size=(6, 2)) * major
+        out = np.zeros((1, 6))
+        _dark_moments(image, surface, centre[None], np.array([angle]), axes[None], margin,
+                      threshold, beads, 9.0, out)  # fmt: skip
+        expected = _dark_moments_in_the_square(image, surface, centre, angle, axes, margin,
+                                               threshold, beads, 9.0)  # fmt: skip
+        if expected[0] == 0:
+            assert out[0, 0] == 0
+            continue
+        cases += 1
+        assert out[0, 0] == expected[0]  # the same pixels
+        np.testing.assert_allclose(out[0, 1:], expected[1:], rtol=1e-9, atol=1e-9)
+    assert cases >= 40

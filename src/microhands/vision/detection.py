@@ -158,27 +158,40 @@ def _wrap_half_turn(angle: FloatArray) -> FloatArray:
     return (angle + np.pi / 2) % np.pi - np.pi / 2
 
 
+def ellipses_of(
+    cxx: FloatArray, cxy: FloatArray, cyy: FloatArray
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """Orientations and semi-axes (major, minor) of the ellipses with covariances
+    ``[[cxx, cxy], [cxy, cyy]]`` (arrays of one shape): the angle ½ atan2(2 cxy, cxx − cyy)
+    wrapped to [−π/2, π/2), the semi-axes twice the square roots of the eigenvalues."""
+    angle = _wrap_half_turn(0.5 * np.arctan2(2 * cxy, cxx - cyy))
+    root = np.hypot(0.5 * (cxx - cyy), cxy)
+    major = 2 * np.sqrt(np.maximum(0.5 * (cxx + cyy) + root, 0.0))
+    minor = 2 * np.sqrt(np.maximum(0.5 * (cxx + cyy) - root, 0.0))
+    return angle, major, minor
+
+
 def _ellipse_of(cov: FloatArray) -> tuple[float, float, float]:
     """Orientation and semi-axes (major, minor) of the ellipse with covariance ``cov``."""
-    cxx, cxy, cyy = cov[0, 0], cov[0, 1], cov[1, 1]
-    angle = 0.5 * math.atan2(2 * cxy, cxx - cyy)
-    root = math.hypot(0.5 * (cxx - cyy), cxy)
-    major = 2 * math.sqrt(max(0.5 * (cxx + cyy) + root, 0.0))
-    minor = 2 * math.sqrt(max(0.5 * (cxx + cyy) - root, 0.0))
-    return float(_wrap_half_turn(np.array(angle))), major, minor
+    angle, major, minor = ellipses_of(*(np.asarray(cov[k], dtype=float) for k in
+                                        ((0, 0), (0, 1), (1, 1))))  # fmt: skip
+    return float(angle), float(major), float(minor)
 
 
 def _rescale_ellipses(
     angles: FloatArray, axes: FloatArray, scale: FloatArray
 ) -> tuple[FloatArray, FloatArray]:
-    """Ellipses (angle, semi-axes) in pixels → µm through the covariance ``S C S``."""
-    out_angles, out_axes = np.empty_like(angles), np.empty_like(axes)
-    for m, (angle, (major, minor)) in enumerate(zip(angles, axes, strict=True)):
-        c, s = math.cos(angle), math.sin(angle)
-        rotation = np.array([[c, -s], [s, c]])
-        cov = rotation @ np.diag([major**2 / 4, minor**2 / 4]) @ rotation.T
-        out_angles[m], out_axes[m, 0], out_axes[m, 1] = _ellipse_of(scale[:, None] * cov * scale)
-    return out_angles, out_axes
+    """Ellipses (angle, semi-axes) in pixels → µm through the covariance ``S C S``:
+    C = R diag(major²/4, minor²/4) Rᵀ, S = diag(s_x, s_y)."""
+    angles = np.asarray(angles, dtype=float).reshape(-1)
+    axes = np.asarray(axes, dtype=float).reshape(-1, 2)
+    c, s = np.cos(angles), np.sin(angles)
+    major2, minor2 = axes[:, 0] ** 2 / 4, axes[:, 1] ** 2 / 4
+    cxx = (c * c * major2 + s * s * minor2) * scale[0] ** 2
+    cxy = c * s * (major2 - minor2) * (scale[0] * scale[1])
+    cyy = (s * s * major2 + c * c * minor2) * scale[1] ** 2
+    out_angles, major, minor = ellipses_of(cxx, cxy, cyy)
+    return out_angles, np.stack([major, minor], axis=1)
 
 
 class _Frame:

@@ -34,7 +34,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from microhands.vision.background import Background
-from microhands.vision.detection import Detections, DetectorSpec, _ellipse_of
+from microhands.vision.detection import Detections, DetectorSpec, ellipses_of
 
 FloatArray = NDArray[np.float64]
 
@@ -72,26 +72,62 @@ def _spots(image, surface, centres, half_outer, half_inner, threshold, out):  # 
 @numba.njit(cache=True, nogil=True)
 def _dark_moments(image, surface, centres, angles, axes, margin, threshold, beads, bead_r,
                   out):  # pragma: no cover  # fmt: skip
-    """Pixel count, centroid and covariance of the dark pixels in each grown ellipse."""
+    """Pixel count, centroid and covariance of the dark pixels in each grown ellipse.
+
+    A pixel (i, j) is in object m's grown ellipse when (u/a)² + (v/b)² ≤ 1, (u, v) its offset
+    from the centre in the ellipse's axes. Along a row that is the interval of i between the
+    roots of a quadratic; only the pixels from a pixel before the interval to a pixel after it
+    are tested (with the same test; those a pixel or more inside both roots, where the sum is
+    below 1 by at least 1/max(a, b)², need none), so the pixels counted are the same as testing the
+    whole bounding square. A pixel is tested against the beads whose disc reaches its row only.
+    """
     ny, nx = image.shape
     r2 = bead_r * bead_r
+    near = np.empty(beads.shape[0], dtype=np.int64)
     for m in range(centres.shape[0]):
         cx, cy = centres[m, 0], centres[m, 1]
         c, s = math.cos(angles[m]), math.sin(angles[m])
         a, b = axes[m, 0] + margin, axes[m, 1] + margin
         x0, x1 = max(int(cx - a) - 1, 0), min(int(cx + a) + 2, nx)
         y0, y1 = max(int(cy - a) - 1, 0), min(int(cy + a) + 2, ny)
+        n_near = 0
+        for k in range(beads.shape[0]):
+            bx, by = beads[k, 0], beads[k, 1]
+            if x0 - bead_r <= bx <= x1 + bead_r and y0 - bead_r <= by <= y1 + bead_r:
+                near[n_near] = k
+                n_near += 1
+        # (u/a)² + (v/b)² = p dx² + q dy dx + r dy² along a row (dy fixed)
+        ia2, ib2 = 1.0 / (a * a), 1.0 / (b * b)
+        p = c * c * ia2 + s * s * ib2
+        q = 2.0 * c * s * (ia2 - ib2)
+        r = s * s * ia2 + c * c * ib2
         count = sx = sy = sxx = sxy = syy = 0.0
+        row = np.empty(n_near, dtype=np.int64)
         for j in range(y0, y1):
-            for i in range(x0, x1):
-                dx, dy = i - cx, j - cy
-                u, v = dx * c + dy * s, -dx * s + dy * c
-                if (u / a) ** 2 + (v / b) ** 2 > 1.0:
-                    continue
+            n_row = 0  # the beads whose disc reaches this row: (j − b_y)² ≤ r²
+            for n in range(n_near):
+                if (j - beads[near[n], 1]) ** 2 <= r2:
+                    row[n_row] = near[n]
+                    n_row += 1
+            dy = j - cy
+            vertex = -0.5 * q * dy / p
+            half = math.sqrt(max(vertex * vertex - (r * dy * dy - 1.0) / p, 0.0))
+            i0 = max(math.floor(cx + vertex - half) - 1, x0)
+            i1 = min(math.ceil(cx + vertex + half) + 2, x1)
+            # a pixel one or more pixels inside both roots: the sum below 1 by p ≥ 1/max(a, b)²
+            inner0 = math.ceil(cx + vertex - half) + 1
+            inner1 = math.floor(cx + vertex + half) - 1
+            for i in range(i0, i1):
+                if i < inner0 or i > inner1:
+                    dx = i - cx
+                    u, v = dx * c + dy * s, -dx * s + dy * c
+                    if (u / a) ** 2 + (v / b) ** 2 > 1.0:
+                        continue
                 if np.float32(image[j, i]) / surface[j, i] >= threshold:
                     continue
                 inside_bead = False
-                for k in range(beads.shape[0]):
+                for n in range(n_row):
+                    k = row[n]
                     if (i - beads[k, 0]) ** 2 + (j - beads[k, 1]) ** 2 <= r2:
                         inside_bead = True
                         break
@@ -181,12 +217,12 @@ def detect_near(
                   spec.bead_mask_factor * a, moments)  # fmt: skip
     min_area = spec.min_object_area_um2 / (spec.pixel_size_um[0] * spec.pixel_size_um[1])
     seen = moments[moments[:, 0] >= min_area]
-    ellipses = [_ellipse_of(np.array([[m[3], m[4]], [m[4], m[5]]])) for m in seen]
+    angles, major, minor = ellipses_of(seen[:, 3], seen[:, 4], seen[:, 5])
     return Detections(
         bead_positions_px=found,
         object_positions_px=seen[:, 1:3].copy(),
-        object_angles_rad=np.asarray([e[0] for e in ellipses], dtype=float),
-        object_axes_px=np.asarray([e[1:] for e in ellipses], dtype=float).reshape(-1, 2),
+        object_angles_rad=angles,
+        object_axes_px=np.stack([major, minor], axis=1),
     )
 
 
