@@ -8,7 +8,11 @@ rate of the issue's budget (fewer than 1 % of frames missed) and of every claim.
 
 Each run is the command a lab types, in its own process, one after another (two at once would
 share the two cores). The figures come from the result file (``missed_fraction``, ``latency``)
-and from the command's own report (claims, unrendered ticks).
+and from the command's own report (claims, unrendered ticks). Before the first run and after the
+last, the host's state: a plain Python loop's time alone and how much slower it runs beside a
+busy other CPU (``benchmarks/core_sharing.py``: 1.4–1.5 ms alone on this machine at its fastest,
+2.7–6.6 ms in its slow spells; the ratio about 1 with two cores, over 2 when the two CPUs take
+turns on one core).
 """
 
 from __future__ import annotations
@@ -22,6 +26,7 @@ from pathlib import Path
 
 import numpy as np
 import xarray as xr
+from core_sharing import python_slowdown
 
 MISSED_BUDGET = 0.01
 """The issue's budget: fewer than 1 % of the camera's frames miss their deadline."""
@@ -69,6 +74,7 @@ def main() -> None:
     args = parser.parse_args()
     folder = args.out or Path(tempfile.mkdtemp(prefix="live_runs_"))
     folder.mkdir(parents=True, exist_ok=True)
+    _print_host("before")
     print(f"run  frames  missed  latency median  p99 (ms)  unrendered  render median  p99 (ms)"
           f"  claims   [{folder}]")  # fmt: skip
     runs = []
@@ -96,6 +102,15 @@ def main() -> None:
         print(f"  {name}: {held}/{len(runs)} ({min(seen):.4g} to {max(seen):.4g})")
     every = sum(all(r["claims"].values()) and r["claims"] != {} for r in runs)
     print(f"all claims in {every}/{len(runs)} runs")
+    _print_host("after")
+
+
+def _print_host(when: str) -> None:
+    measured = python_slowdown()
+    if measured is not None:
+        alone_ms, slower = measured
+        print(f"host {when}: a plain Python loop {alone_ms:.2f} ms alone, {slower:.2f}x that "
+              f"beside a busy other CPU (benchmarks/core_sharing.py)", flush=True)  # fmt: skip
 
 
 if __name__ == "__main__":
