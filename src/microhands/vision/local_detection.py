@@ -83,31 +83,24 @@ def _dark_moments(image, surface, centres, angles, axes, margin, threshold, bead
     """
     ny, nx = image.shape
     r2 = bead_r * bead_r
-    near = np.empty(beads.shape[0], dtype=np.int64)
+    row = np.empty(beads.shape[0], dtype=np.int64)  # the beads reaching the current row
     for m in range(centres.shape[0]):
         cx, cy = centres[m, 0], centres[m, 1]
         c, s = math.cos(angles[m]), math.sin(angles[m])
         a, b = axes[m, 0] + margin, axes[m, 1] + margin
         x0, x1 = max(int(cx - a) - 1, 0), min(int(cx + a) + 2, nx)
         y0, y1 = max(int(cy - a) - 1, 0), min(int(cy + a) + 2, ny)
-        n_near = 0
-        for k in range(beads.shape[0]):
-            bx, by = beads[k, 0], beads[k, 1]
-            if x0 - bead_r <= bx <= x1 + bead_r and y0 - bead_r <= by <= y1 + bead_r:
-                near[n_near] = k
-                n_near += 1
         # (u/a)² + (v/b)² = p dx² + q dy dx + r dy² along a row (dy fixed)
         ia2, ib2 = 1.0 / (a * a), 1.0 / (b * b)
         p = c * c * ia2 + s * s * ib2
         q = 2.0 * c * s * (ia2 - ib2)
         r = s * s * ia2 + c * c * ib2
         count = sx = sy = sxx = sxy = syy = 0.0
-        row = np.empty(n_near, dtype=np.int64)
         for j in range(y0, y1):
             n_row = 0  # the beads whose disc reaches this row: (j − b_y)² ≤ r²
-            for n in range(n_near):
-                if (j - beads[near[n], 1]) ** 2 <= r2:
-                    row[n_row] = near[n]
+            for k in range(beads.shape[0]):
+                if (j - beads[k, 1]) ** 2 <= r2:
+                    row[n_row] = k
                     n_row += 1
             dy = j - cy
             vertex = -0.5 * q * dy / p
