@@ -207,9 +207,7 @@ class VirtualRig:
 
     def close(self) -> None:
         """Stop the clock and the camera and wait for their threads."""
-        self._stop.set()
-        with self._jobs:
-            self._jobs.notify_all()
+        self._halt()
         for thread in (self._thread, self._camera_thread):
             if thread is not None:
                 thread.join(timeout=5.0)
@@ -219,6 +217,10 @@ class VirtualRig:
         """Stop both threads on the first failure and wake whoever waits for a frame."""
         if self._failure is None:
             self._failure, self.failed_part = error, part
+        self._halt()
+
+    def _halt(self) -> None:
+        """Tell both threads to stop, and wake the camera and whoever waits for a frame."""
         self._stop.set()
         with self._jobs:
             self._jobs.notify_all()
