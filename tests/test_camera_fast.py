@@ -19,6 +19,7 @@ from scipy import stats
 
 from microhands.vision import camera, noise_kernels
 from microhands.vision.camera import (
+    RENDER_T_TOLERANCE,
     CameraSpec,
     expose,
     expose_reference,
@@ -91,6 +92,47 @@ def test_transmission_matches_the_reference(name: str) -> None:
     assert fast.shape == reference.shape == spec.shape
     assert np.abs(fast - reference).max() < 1e-12
     assert np.abs(reference - 1.0).max() > 0.3  # the bodies are in the picture
+
+
+@pytest.mark.parametrize("name", SCENES)
+def test_the_single_precision_image_render_exposes_is_the_reference_within_its_tolerance(
+    name: str,
+) -> None:
+    """float32 bodies and blur (``camera_kernels32``) within ``RENDER_T_TOLERANCE`` (a
+    hundredth of a grey level at 12 bits), and really computed in float32."""
+    spec, *args = _scene(name)
+    single = transmission(spec, *args, single=True)
+    reference = transmission_reference(spec, *args)
+    assert single.shape == reference.shape == spec.shape
+    assert np.abs(single - reference).max() < RENDER_T_TOLERANCE
+    assert np.abs(single - transmission(spec, *args)).max() > 1e-9  # not the float64 path
+    assert np.abs(reference - 1.0).max() > 0.3
+
+
+def test_the_single_precision_exp_is_within_two_ulp() -> None:
+    """``camera_kernels32.exp32`` against the exact e^x, in units of float32's last place
+    (2 ulp: what single-precision vector libraries guarantee); 0 below its floor."""
+    import numba
+
+    from microhands.vision import camera_kernels32
+
+    @numba.njit
+    def evaluate(x, out):
+        for i in range(x.shape[0]):
+            out[i] = camera_kernels32.exp32(x[i])
+
+    rng = np.random.default_rng(4)
+    x = np.concatenate([-rng.uniform(0.0, 86.99, 200_000), -rng.uniform(0.0, 1.0, 50_000),
+                        [0.0, -1e-30, -np.log(2.0) / 2, -86.99]]).astype(np.float32)  # fmt: skip
+    out = np.empty_like(x)
+    evaluate(x, out)
+    exact = np.exp(x.astype(np.float64))
+    ulp = np.spacing(exact.astype(np.float32)).astype(np.float64)
+    assert np.max(np.abs(out - exact) / ulp) <= 2.0
+    below = np.array([-87.0, -88.0, -1e6, -np.inf], dtype=np.float32)
+    out = np.empty_like(below)
+    evaluate(below, out)
+    np.testing.assert_array_equal(out, 0.0)
 
 
 def test_the_kernels_exp_is_the_c_librarys_within_one_ulp() -> None:

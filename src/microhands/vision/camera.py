@@ -20,12 +20,14 @@ Pixel convention: image row ``j``, column ``i`` is the pixel whose centre is at
 Motion blur within an exposure is neglected (a bead at 10 µm/s moves 0.02 µm in 2 ms).
 
 Two implementations of the same model: :func:`render`, :func:`transmission` and :func:`expose` run
-compiled kernels (``vision/camera_kernels.py``, ``vision/noise_kernels.py``) and evaluate the
-bodies only near them, fast enough for a virtual rig at 210 frames/s (≈ 1.7 ms a 640 × 480 frame,
-``benchmarks/camera_bench.py``); ``render_reference``, ``transmission_reference`` and
-``expose_reference`` write the model down in NumPy and SciPy, and the fast ones are tested against
-them: the same noise-free image to ~1e-14, the same law of the noise. Both stay in this module
-(~720 lines), so that each fast function is read next to the reference it must equal.
+compiled kernels (``vision/camera_kernels.py``, ``vision/camera_kernels32.py``,
+``vision/noise_kernels.py``) and evaluate the bodies only near them, fast enough for a virtual
+rig at 210 frames/s (≈ 1.6 ms a 640 × 480 frame, ``benchmarks/camera_bench.py``);
+``render_reference``, ``transmission_reference`` and ``expose_reference`` write the model down in
+NumPy and SciPy, and the fast ones are tested against them: the same noise-free image to ~1e-14
+(to :data:`RENDER_T_TOLERANCE` for the single-precision image a frame is exposed from), the same
+law of the noise. Both stay in this module (~740 lines), so that each fast function is read next
+to the reference it must equal.
 """
 
 from __future__ import annotations
@@ -43,6 +45,7 @@ from numpy.typing import ArrayLike, NDArray
 from scipy import ndimage
 
 from microhands.vision import camera_kernels as kernels
+from microhands.vision import kernel_common as common
 from microhands.vision import noise_kernels
 from microhands.vision.tiff_stack import TiffStack as TiffStack
 from microhands.vision.tiff_stack import read_tiff_stack as read_tiff_stack
@@ -61,6 +64,14 @@ _EDGE_HARMONICS = (4, 6, 8)
 _MIN_TRANSMISSION = 0.02
 POISSON_EXACT_BELOW = 1000.0
 """Mean electrons per pixel below which shot noise is drawn exactly from a Poisson law."""
+RENDER_T_TOLERANCE = 0.01 / 4095
+"""Largest error in the transmission T of the single-precision image :func:`render` exposes.
+
+An error δ in T moves a pixel's mean by ``N δ`` electrons, ``N`` its empty-medium mean (≈ 12 600
+at most with the default illumination); the default gain maps the full well (20 000) onto the
+full range. For ``N`` up to the full well, at 12 bits (4095 grey levels), δ ≤ 0.01 / 4095 moves
+a pixel by at most a hundredth of a grey level, far below its shot noise of ``√N`` electrons.
+"""
 
 
 @dataclass(frozen=True, kw_only=True, slots=True)
@@ -381,6 +392,8 @@ class _Constants:
     noise: FloatArray  # exposure (noise_kernels.N_*)
     wx: FloatArray  # blur kernel along x (columns)
     wy: FloatArray  # blur kernel along y (rows)
+    wx32: NDArray[np.float32]  # the same in float32, for the render's single-precision image
+    wy32: NDArray[np.float32]
 
 
 def _blur_kernel(sigma_px: float) -> FloatArray:
@@ -400,18 +413,18 @@ def _blur_kernel(sigma_px: float) -> FloatArray:
 def _constants(spec: CameraSpec) -> _Constants:
     """The fast path's constants of ``spec`` (cached)."""
     sx, sy = spec.pixel_size_um
-    params = np.zeros(kernels.N_PARAMS)
-    params[kernels.P_SX], params[kernels.P_SY] = sx, sy
-    params[kernels.P_RING_RADIUS], params[kernels.P_RING_WIDTH] = _RING_RADIUS, _RING_WIDTH
-    params[kernels.P_INTERIOR], params[kernels.P_SPOT_WIDTH] = _INTERIOR, _SPOT_WIDTH
-    params[kernels.P_BEAD_CONTRAST] = spec.bead_contrast
-    params[kernels.P_SPOT_CONTRAST] = spec.bead_spot_contrast
-    params[kernels.P_RIM_WIDTH], params[kernels.P_RIM] = _RIM_WIDTH_UM, _RIM
-    params[kernels.P_OBJECT_CONTRAST] = spec.object_contrast
-    params[kernels.P_TEXTURE3] = spec.object_texture / 3.0
-    params[kernels.P_SOFT] = 0.35 * min(spec.pixel_size_um)
-    params[kernels.P_ROUGHNESS] = 1.0 + 3.0 * abs(spec.object_edge_roughness)
-    params[kernels.P_MIN_TRANSMISSION] = _MIN_TRANSMISSION
+    params = np.zeros(common.N_PARAMS)
+    params[common.P_SX], params[common.P_SY] = sx, sy
+    params[common.P_RING_RADIUS], params[common.P_RING_WIDTH] = _RING_RADIUS, _RING_WIDTH
+    params[common.P_INTERIOR], params[common.P_SPOT_WIDTH] = _INTERIOR, _SPOT_WIDTH
+    params[common.P_BEAD_CONTRAST] = spec.bead_contrast
+    params[common.P_SPOT_CONTRAST] = spec.bead_spot_contrast
+    params[common.P_RIM_WIDTH], params[common.P_RIM] = _RIM_WIDTH_UM, _RIM
+    params[common.P_OBJECT_CONTRAST] = spec.object_contrast
+    params[common.P_TEXTURE3] = spec.object_texture / 3.0
+    params[common.P_SOFT] = 0.35 * min(spec.pixel_size_um)
+    params[common.P_ROUGHNESS] = 1.0 + 3.0 * abs(spec.object_edge_roughness)
+    params[common.P_MIN_TRANSMISSION] = _MIN_TRANSMISSION
     noise = np.zeros(noise_kernels.N_NOISE)
     noise[noise_kernels.N_READ2] = spec.read_noise_electrons**2
     noise[noise_kernels.N_FULL_WELL] = spec.full_well_electrons
@@ -431,9 +444,11 @@ def _constants(spec: CameraSpec) -> _Constants:
         noise=noise,
         wx=_blur_kernel(sigma / sx),
         wy=_blur_kernel(sigma / sy),
+        wx32=_blur_kernel(sigma / sx).astype(np.float32),
+        wy32=_blur_kernel(sigma / sy).astype(np.float32),
     )
     for array in (base, constants.mean0_32, constants.sd0_32, params, noise, constants.wx,
-                  constants.wy):  # fmt: skip
+                  constants.wy, constants.wx32, constants.wy32):  # fmt: skip
         array.setflags(write=False)
     return constants
 
@@ -453,21 +468,23 @@ def _object_shapes(spec: CameraSpec, count: int) -> tuple[FloatArray, FloatArray
 _SCRATCH = threading.local()
 
 
-def _take_scratch(shape: tuple[int, int]) -> FloatArray:
-    """A zero image of ``shape`` for this thread (handed back by :func:`_give_scratch`).
+def _take_scratch(shape: tuple[int, int], dtype: type[np.floating] = np.float64) -> NDArray:
+    """A zero image of ``shape`` and ``dtype`` for this thread (handed back by
+    :func:`_give_scratch`).
 
-    One is kept per thread and taken out while in use, so a call that fails half-way leaves no
-    dirty buffer behind: the next call allocates a fresh one.
+    One of each dtype is kept per thread and taken out while in use, so a call that fails
+    half-way leaves no dirty buffer behind: the next call allocates a fresh one.
     """
-    image = getattr(_SCRATCH, "image", None)
-    _SCRATCH.image = None
+    name = f"image_{np.dtype(dtype).name}"
+    image = getattr(_SCRATCH, name, None)
+    setattr(_SCRATCH, name, None)
     if image is None or image.shape != shape:
-        image = np.zeros(shape)
+        image = np.zeros(shape, dtype=dtype)
     return image
 
 
-def _give_scratch(image: FloatArray) -> None:
-    _SCRATCH.image = image
+def _give_scratch(image: NDArray) -> None:
+    setattr(_SCRATCH, f"image_{image.dtype.name}", image)
 
 
 _Bodies = tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]
@@ -510,15 +527,17 @@ def _bodies(
 
 
 def _sparse_transmission(
-    spec: CameraSpec, bodies: _Bodies, scratch: FloatArray
+    spec: CameraSpec, bodies: _Bodies, scratch: NDArray
 ) -> tuple[IntArray, IntArray, IntArray]:
-    """``T − 1`` into ``scratch`` on the spans returned (see ``transmission_kernel``)."""
+    """``T − 1`` into ``scratch`` on the spans returned (see ``transmission_kernel``), in the
+    precision of ``scratch`` (float64, or float32: ``camera_kernels32``)."""
     beads, radii, centres, axes, angles = bodies
     constants = _constants(spec)
     edges, waves, phases = _object_shapes(spec, len(centres))
+    single = scratch.dtype == np.float32
     return kernels.transmission_kernel(
-        scratch, beads, radii, centres, axes, angles, edges, waves, phases,
-        constants.params, constants.wx, constants.wy,
+        scratch, beads, radii, centres, axes, angles, edges, waves, phases, constants.params,
+        constants.wx32 if single else constants.wx, constants.wy32 if single else constants.wy,
     )  # fmt: skip
 
 
@@ -616,11 +635,16 @@ def transmission(
     object_position_fov_um: ArrayLike,
     object_semi_axes_um: ArrayLike,
     object_angle_rad: ArrayLike,
+    *,
+    single: bool = False,
 ) -> FloatArray:
     """The noise-free image of the bodies, blurred by the optics: 1 where the medium is empty.
 
     Arguments as for :func:`render`. Returns an array of shape ``spec.shape``; equal to
-    :func:`transmission_reference` to ~1e-14 (compiled, evaluated only near the bodies).
+    :func:`transmission_reference` to ~1e-14 (compiled, evaluated only near the bodies). With
+    ``single`` the bodies and the blur are computed in float32 as :func:`render` computes the
+    image it exposes (``vision/camera_kernels32.py``): within :data:`RENDER_T_TOLERANCE` of
+    the reference, returned as float64.
     """
     bodies = _bodies(fingertip_position_fov_um, bead_radius_um, object_position_fov_um,
                      object_semi_axes_um, object_angle_rad)  # fmt: skip
@@ -628,7 +652,7 @@ def transmission(
         return transmission_reference(spec, fingertip_position_fov_um, bead_radius_um,
                                       object_position_fov_um, object_semi_axes_um,
                                       object_angle_rad)  # fmt: skip
-    scratch = _take_scratch(spec.shape)
+    scratch = _take_scratch(spec.shape, np.float32 if single else np.float64)
     image = kernels.dense_transmission(scratch, *_sparse_transmission(spec, bodies, scratch))
     _give_scratch(scratch)
     return image
@@ -675,9 +699,10 @@ def render(
 ) -> NDArray:
     """One bright-field frame of the FOV: :func:`transmission` exposed by :func:`expose`.
 
-    Computed in compiled code, near the bodies only: ≈ 2 ms for the paper's scenes at
-    640 × 480 px (``benchmarks/camera_bench.py``: 1.93–2.30 ms median on 2026-12-18). Its
-    noise-free part is :func:`render_reference`'s to ~1e-14 and its noise has the same law,
+    Computed in compiled code, near the bodies only, the image in single precision
+    (``transmission(..., single=True)``): ≈ 1.6 ms for the paper's scenes at 640 × 480 px
+    (``benchmarks/camera_bench.py``). Its noise-free part is :func:`render_reference`'s to
+    :data:`RENDER_T_TOLERANCE` and its noise has the same law,
     drawn as described in :func:`expose` (with another bit generator than PCG64 the frame is
     the reference's but for about one pixel in 10⁴, one grey level apart).
 
@@ -709,13 +734,16 @@ def render(
         return render_reference(spec, fingertip_position_fov_um, bead_radius_um,
                                 object_position_fov_um, object_semi_axes_um, object_angle_rad,
                                 rng)  # fmt: skip
-    scratch = _take_scratch(spec.shape)
+    scratch = _take_scratch(spec.shape, np.float32)
     spans = _sparse_transmission(spec, bodies, scratch)
     frame, dim = _expose_fast(spec, scratch, spans, rng)
-    if dim:  # rare (dim illumination or very dark bodies): the exact Poisson law for those
-        image = kernels.dense_transmission(scratch, *_sparse_transmission(spec, bodies, scratch))
+    _give_scratch(scratch)  # zero again: the exposure set its spans back
+    if dim:  # rare (dim illumination or very dark bodies): the exact Poisson law for those,
+        # from the float64 image (the draws Poisson makes depend on its mean, bit by bit)
+        exact = _take_scratch(spec.shape)
+        image = kernels.dense_transmission(exact, *_sparse_transmission(spec, bodies, exact))
+        _give_scratch(exact)
         _poisson_where_dim(spec, frame, image, rng)
-    _give_scratch(scratch)
     return frame
 
 

@@ -17,8 +17,13 @@ against. Only the arithmetic is reorganised:
   within one unit in the last place of the C library's, and vectorisable). The
   noise-free image agrees with the reference to ~1e-14.
 
-The transmission kernel and its helpers (bead, object, the two blurs) stay one module of ~600
+The transmission kernel and its helpers (bead, object, the two blurs) stay one module of ~650
 lines: they are one pass over the image's row spans, inlined into each other by the compiler.
+Given a float32 image (what :func:`render` exposes) the same kernel draws the bodies with
+``camera_kernels32``'s single-precision bead and object (chosen at compile time by the image's
+dtype: :func:`_draw_bead`, :func:`_draw_object`) and blurs in float32. numba's cache does not
+see that dependency: after editing ``camera_kernels32``, delete the cached ``*.nbi``/``*.nbc``
+files of this module.
 The shot and read noise of the exposure are drawn in :mod:`microhands.vision.noise_kernels`. The
 image kernels are compiled with the contraction of multiply-adds allowed and NumPy's error model
 (no checks for division by zero). The entry points release the GIL (a renderer thread, as the
@@ -34,20 +39,31 @@ import numba
 import numpy as np
 from llvmlite import ir
 from numba import types
-from numba.extending import intrinsic
+from numba.extending import intrinsic, overload
 from numpy.typing import NDArray
+
+from .camera_kernels32 import bead32, object32
+from .kernel_common import (
+    P_BEAD_CONTRAST,
+    P_INTERIOR,
+    P_MIN_TRANSMISSION,
+    P_OBJECT_CONTRAST,
+    P_RIM,
+    P_RIM_WIDTH,
+    P_RING_RADIUS,
+    P_RING_WIDTH,
+    P_ROUGHNESS,
+    P_SOFT,
+    P_SPOT_CONTRAST,
+    P_SPOT_WIDTH,
+    P_SX,
+    P_SY,
+    P_TEXTURE3,
+    _cos_sin,
+)
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
-
-
-# Indices of the model parameters in the ``params`` array (built by the camera module).
-P_SX, P_SY = 0, 1  # pixel size, µm
-P_RING_RADIUS, P_RING_WIDTH, P_INTERIOR, P_SPOT_WIDTH = 2, 3, 4, 5  # in bead radii / fraction
-P_BEAD_CONTRAST, P_SPOT_CONTRAST = 6, 7
-P_RIM_WIDTH, P_RIM, P_OBJECT_CONTRAST, P_TEXTURE3 = 8, 9, 10, 11  # µm, fraction, -, texture / 3
-P_SOFT, P_ROUGHNESS, P_MIN_TRANSMISSION = 12, 13, 14  # µm, 1 + 3|roughness|, -
-N_PARAMS = 15
 
 
 # -- bit-level helpers -------------------------------------------------------------------------
@@ -235,24 +251,6 @@ def _bead(
             row[k] += (spot_x[k] * spot_y - ring) - interior_c * edge
 
 
-_RESEED = 32
-"""Steps of an angle-addition recurrence between exact evaluations of cos and sin."""
-
-
-@numba.njit(cache=True, error_model="numpy")
-def _cos_sin(first: float, step: float, cosines: FloatArray, sines: FloatArray) -> None:
-    """cos and sin of ``first + k step``, k = 0, 1, …: exact every :data:`_RESEED` values,
-    rotated by ``step`` in between (error ≲ 1e-14)."""
-    cs, ss = math.cos(step), math.sin(step)
-    c = s = 0.0
-    for k in range(cosines.shape[0]):
-        if k % _RESEED == 0:
-            c, s = math.cos(first + k * step), math.sin(first + k * step)
-        else:
-            c, s = c * cs - s * ss, s * cs + c * ss
-        cosines[k], sines[k] = c, s
-
-
 @numba.njit(cache=True, error_model="numpy")
 def _object_columns(
     lo: IntArray, hi: IntArray, j0: int, j1: int, i0: int, i1: int, cx: float, cy: float,
@@ -366,6 +364,59 @@ def _object(
             q = inside * inv_rim
             rim = rim_c * _exp(-0.5 * (q * q))
             row[k] -= contrast * mask * ((1.0 + ((t0 + t1) + t2) * texture) + rim)
+
+
+def _draw_bead(
+    dev: FloatArray, j0: int, j1: int, i0: int, i1: int, cx: float, cy: float, radius: float,
+    params: FloatArray,
+) -> None:  # fmt: skip
+    """:func:`_bead` on a float64 ``dev``, ``camera_kernels32.bead32`` on a float32 one."""
+    raise NotImplementedError("compiled code only")
+
+
+@overload(_draw_bead, jit_options={"cache": True})
+def _draw_bead_typed(
+    dev: Any, j0: Any, j1: Any, i0: Any, i1: Any, cx: Any, cy: Any, radius: Any, params: Any
+) -> Any:
+    if isinstance(dev, types.Array) and dev.dtype == types.float32:
+        draw = bead32
+    else:
+        draw = _bead
+
+    def implementation(
+        dev: Any, j0: Any, j1: Any, i0: Any, i1: Any, cx: Any, cy: Any, radius: Any, params: Any
+    ) -> Any:  # the typing function's signature, annotations included (numba compares them)
+        draw(dev, j0, j1, i0, i1, cx, cy, radius, params)
+
+    return implementation
+
+
+def _draw_object(
+    dev: FloatArray, j0: int, j1: int, lo: IntArray, hi: IntArray, cx: float, cy: float,
+    a: float, b: float, angle: float, edge: FloatArray, waves: FloatArray, phases: FloatArray,
+    params: FloatArray,
+) -> None:  # fmt: skip
+    """:func:`_object` on a float64 ``dev``, ``camera_kernels32.object32`` on a float32 one."""
+    raise NotImplementedError("compiled code only")
+
+
+@overload(_draw_object, jit_options={"cache": True})
+def _draw_object_typed(
+    dev: Any, j0: Any, j1: Any, lo: Any, hi: Any, cx: Any, cy: Any, a: Any, b: Any, angle: Any,
+    edge: Any, waves: Any, phases: Any, params: Any,
+) -> Any:  # fmt: skip
+    if isinstance(dev, types.Array) and dev.dtype == types.float32:
+        draw = object32
+    else:
+        draw = _object
+
+    def implementation(
+        dev: Any, j0: Any, j1: Any, lo: Any, hi: Any, cx: Any, cy: Any, a: Any, b: Any,
+        angle: Any, edge: Any, waves: Any, phases: Any, params: Any,
+    ) -> Any:  # fmt: skip
+        draw(dev, j0, j1, lo, hi, cx, cy, a, b, angle, edge, waves, phases, params)
+
+    return implementation
 
 
 # -- the blurred transmission ------------------------------------------------------------------
@@ -546,13 +597,13 @@ def transmission_kernel(
                         a, b = min(a, body_lo[j]), max(b, body_hi[j])
                 q_lo[k, y], q_hi[k, y] = a, b
             # draw: objects first, then beads (the reference's order)
-            _object(dev, j0, j1, body_lo, body_hi, centres[k, 0], centres[k, 1], axes[k, 0],
+            _draw_object(dev, j0, j1, body_lo, body_hi, centres[k, 0], centres[k, 1], axes[k, 0],
                     axes[k, 1], angles[k], edges[k], waves[k], phases[k], params)  # fmt: skip
         else:
             body_lo[j0:j1], body_hi[j0:j1] = i0, i1  # a bead's patch: a rectangle
             q_lo[k, q0:q1], q_hi[k, q0:q1] = i0, i1
             f = k - n_obj
-            _bead(dev, j0, j1, i0, i1, beads[f, 0], beads[f, 1], radii[f], params)
+            _draw_bead(dev, j0, j1, i0, i1, beads[f, 0], beads[f, 1], radii[f], params)
     floor = params[P_MIN_TRANSMISSION] - 1.0  # the clip, applied as each row is read
     cap = max(n, 1)
     h_starts = np.empty((ny, cap), dtype=np.int64)  # per row: spans blurred along x
@@ -571,9 +622,9 @@ def transmission_kernel(
     # Blur along x into a ring of the 2 ry + 1 rows the blur along y needs, then along y back
     # into dev; a row of dev is overwritten only once its blur along x is done. Edges "nearest".
     size = 2 * ry + 1
-    ring = np.zeros((size, nx))
+    ring = np.zeros((size, nx), dtype=dev.dtype)
     slots = np.empty(size, dtype=np.int64)
-    line = np.empty(nx + 2 * rx)
+    line = np.empty(nx + 2 * rx, dtype=dev.dtype)
     done = 0  # rows blurred along x so far
     for y in range(ny):
         if counts[y] == 0:
