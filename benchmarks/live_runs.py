@@ -4,7 +4,11 @@ dropped), the latency from a frame's arrival to its command (median, 99th percen
 virtual rig's unrendered ticks and the experiment's claims on the recorded truth; then the pass
 rate of the issue's budget (fewer than 1 % of frames missed) and of every claim.
 
-    python benchmarks/live_runs.py [--runs 10] [--experiment exp1] [--out DIR]
+    python benchmarks/live_runs.py [--runs 10] [--experiment exp1] [--out DIR] [--cpu N]
+
+``--cpu N`` pins each run (the loop, the virtual rig's threads, the recording process) to CPU N
+alone: whether a frame's whole work fits one core's period, as it must when the host lets the
+two CPUs take turns on one core.
 
 Each run is the command a lab types, in its own process, one after another (two at once would
 share the two cores). The figures come from the result file (``missed_fraction``, ``latency``)
@@ -18,6 +22,7 @@ turns on one core).
 from __future__ import annotations
 
 import argparse
+import os
 import re
 import subprocess
 import sys
@@ -36,12 +41,13 @@ _RENDERS = re.compile(r"renders took ([0-9.]+) ms median, ([0-9.]+) ms at the 99
 _CLAIM = re.compile(r"^\s+(PASS|FAIL)\s+(.+?):\s+(-?[0-9.]+(?:e-?\d+)?)")
 
 
-def one_run(experiment: str, path: Path) -> dict:
-    """Run the command once; its figures."""
+def one_run(experiment: str, path: Path, cpu: int | None = None) -> dict:
+    """Run the command once (on CPU ``cpu`` alone if given); its figures."""
+    pin = None if cpu is None else (lambda: os.sched_setaffinity(0, {cpu}))
     done = subprocess.run(
         [sys.executable, "-m", "microhands", "live", experiment, "--rig", "virtual", "--out",
          str(path)],
-        capture_output=True, text=True, timeout=600, check=False,
+        capture_output=True, text=True, timeout=600, check=False, preexec_fn=pin,
     )  # fmt: skip
     text = done.stdout + done.stderr
     matches = [m for m in map(_CLAIM.match, text.splitlines()) if m]
@@ -71,15 +77,20 @@ def main() -> None:
     parser.add_argument("--runs", type=int, default=10)
     parser.add_argument("--experiment", default="exp1")
     parser.add_argument("--out", type=Path, default=None, help="keep the result files here")
+    parser.add_argument("--cpu", type=int, default=None, help="pin each run to this CPU alone")
     args = parser.parse_args()
+    if args.cpu is not None and args.cpu not in os.sched_getaffinity(0):
+        parser.error(f"--cpu: CPU {args.cpu} is not one this process may use")
     folder = args.out or Path(tempfile.mkdtemp(prefix="live_runs_"))
     folder.mkdir(parents=True, exist_ok=True)
     _print_host("before")
+    if args.cpu is not None:
+        print(f"each run pinned to CPU {args.cpu} alone")
     print(f"run  frames  missed  latency median  p99 (ms)  unrendered  render median  p99 (ms)"
           f"  claims   [{folder}]")  # fmt: skip
     runs = []
     for k in range(max(args.runs, 1)):
-        run = one_run(args.experiment, folder / f"{args.experiment}_{k}.nc")
+        run = one_run(args.experiment, folder / f"{args.experiment}_{k}.nc", args.cpu)
         runs.append(run)
         met = sum(run["claims"].values())
         stop = f"  stopped: {run['stop']}" if run["stop"] else ""
