@@ -17,7 +17,7 @@ against. Only the arithmetic is reorganised:
   within one unit in the last place of the C library's, and vectorisable). The
   noise-free image agrees with the reference to ~1e-14.
 
-The transmission kernel and its helpers (bead, object, the two blurs) stay one module of ~650
+The transmission kernel and its helpers (bead, object, the two blurs) stay one module of ~680
 lines: they are one pass over the image's row spans, inlined into each other by the compiler.
 Given a float32 image (what :func:`render` exposes) the same kernel draws the bodies with
 ``camera_kernels32``'s single-precision bead and object (chosen at compile time by the image's
