@@ -112,50 +112,44 @@ def test_the_single_precision_image_render_exposes_is_the_reference_within_its_t
 def test_the_single_precision_exp_is_within_two_ulp() -> None:
     """``camera_kernels32.exp32`` against the exact e^x, in units of float32's last place
     (2 ulp: what single-precision vector libraries guarantee); 0 below its floor."""
-    import numba
-
     from microhands.vision import camera_kernels32
-
-    @numba.njit
-    def evaluate(x, out):
-        for i in range(x.shape[0]):
-            out[i] = camera_kernels32.exp32(x[i])
 
     rng = np.random.default_rng(4)
     x = np.concatenate([-rng.uniform(0.0, 86.99, 200_000), -rng.uniform(0.0, 1.0, 50_000),
                         [0.0, -1e-30, -np.log(2.0) / 2, -86.99]]).astype(np.float32)  # fmt: skip
-    out = np.empty_like(x)
-    evaluate(x, out)
+    out = _evaluate(camera_kernels32.exp32, x)
     exact = np.exp(x.astype(np.float64))
     ulp = np.spacing(exact.astype(np.float32)).astype(np.float64)
     assert np.max(np.abs(out - exact) / ulp) <= 2.0
     below = np.array([-87.0, -88.0, -1e6, -np.inf], dtype=np.float32)
-    out = np.empty_like(below)
-    evaluate(below, out)
-    np.testing.assert_array_equal(out, 0.0)
+    np.testing.assert_array_equal(_evaluate(camera_kernels32.exp32, below), 0.0)
+
+
+def _evaluate(function, x: np.ndarray) -> np.ndarray:
+    """A compiled scalar ``function`` of the kernels applied to each element of ``x``."""
+    import numba
+
+    @numba.njit
+    def evaluate(values, out):
+        for i in range(values.shape[0]):
+            out[i] = function(values[i])
+
+    out = np.empty_like(x)
+    evaluate(x, out)
+    return out
 
 
 def test_the_kernels_exp_is_the_c_librarys_within_one_ulp() -> None:
-    import numba
-
     from microhands.vision import camera_kernels
-
-    @numba.njit
-    def evaluate(x, out):
-        for i in range(x.shape[0]):
-            out[i] = camera_kernels._exp(x[i])
 
     rng = np.random.default_rng(3)
     x = np.concatenate([-rng.uniform(0.0, 707.99, 200_000), -rng.uniform(0.0, 1.0, 50_000),
                         [0.0, -1e-300, -np.log(2.0) / 2, -707.99]])  # fmt: skip
-    out = np.empty_like(x)
-    evaluate(x, out)
+    out = _evaluate(camera_kernels._exp, x)
     exact = np.exp(x)
     assert np.max(np.abs(out - exact) / np.spacing(exact)) <= 1.0
     below = np.array([-708.0, -709.0, -1e6, -np.inf])
-    out = np.empty_like(below)
-    evaluate(below, out)
-    np.testing.assert_array_equal(out, 0.0)  # the documented floor
+    np.testing.assert_array_equal(_evaluate(camera_kernels._exp, below), 0.0)  # the floor
 
 
 def test_the_overlap_scene_engages_the_clip() -> None:

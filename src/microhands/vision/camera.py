@@ -435,6 +435,7 @@ def _constants(spec: CameraSpec) -> _Constants:
     mean0 = base if base.min() >= 0.0 else np.clip(base, 0.0, None)
     sd0 = np.sqrt(mean0 + spec.read_noise_electrons**2)
     sigma = spec.blur_sigma_um
+    wx, wy = _blur_kernel(sigma / sx), _blur_kernel(sigma / sy)
     constants = _Constants(
         base=base,
         mean0_32=mean0.astype(np.float32),
@@ -442,10 +443,10 @@ def _constants(spec: CameraSpec) -> _Constants:
         dim0=bool(mean0.min() < POISSON_EXACT_BELOW),
         params=params,
         noise=noise,
-        wx=_blur_kernel(sigma / sx),
-        wy=_blur_kernel(sigma / sy),
-        wx32=_blur_kernel(sigma / sx).astype(np.float32),
-        wy32=_blur_kernel(sigma / sy).astype(np.float32),
+        wx=wx,
+        wy=wy,
+        wx32=wx.astype(np.float32),
+        wy32=wy.astype(np.float32),
     )
     for array in (base, constants.mean0_32, constants.sd0_32, params, noise, constants.wx,
                   constants.wy, constants.wx32, constants.wy32):  # fmt: skip

@@ -181,32 +181,30 @@ def object32(
     if i0 >= i1:
         return
     n, rows = i1 - i0, j1 - j0
-    dxs64 = np.empty(n)
+    first_dx = (i0 + 0.5) * sx - cx
     dxs = np.empty(n, dtype=np.float32)
     for k in range(n):
-        dx = (i0 + k + 0.5) * sx - cx
-        dxs64[k] = dx
-        dxs[k] = dx
-    cos_x, sin_x = np.empty((3, n)), np.empty((3, n))
-    cos_y, sin_y = np.empty((3, rows)), np.empty((3, rows))
+        dxs[k] = (i0 + k + 0.5) * sx - cx
+    # the texture's factors per column and per row: computed in float64, each rounded once
+    cos_x, sin_x = np.empty((3, n), dtype=np.float32), np.empty((3, n), dtype=np.float32)
+    cos_y, sin_y = np.empty((3, rows), dtype=np.float32), np.empty((3, rows), dtype=np.float32)
     for w in range(3):
         alpha = waves[w, 0] * c64 - waves[w, 1] * s64
         beta = waves[w, 0] * s64 + waves[w, 1] * c64
-        _cos_sin(alpha * dxs64[0], alpha * sx, cos_x[w], sin_x[w])
+        _cos_sin(alpha * first_dx, alpha * sx, cos_x[w], sin_x[w])
         _cos_sin(beta * ((j0 + 0.5) * sy - cy) + phases[w], beta * sy, cos_y[w], sin_y[w])
-    cos_x32, sin_x32 = cos_x.astype(np.float32), sin_x.astype(np.float32)
     for j in range(j0, j1):
         if lo[j] >= hi[j]:
             continue
         dy = _F((j + 0.5) * sy - cy)
-        cy0, sy0 = _F(cos_y[0, j - j0]), _F(sin_y[0, j - j0])
-        cy1, sy1 = _F(cos_y[1, j - j0]), _F(sin_y[1, j - j0])
-        cy2, sy2 = _F(cos_y[2, j - j0]), _F(sin_y[2, j - j0])
+        cy0, sy0 = cos_y[0, j - j0], sin_y[0, j - j0]
+        cy1, sy1 = cos_y[1, j - j0], sin_y[1, j - j0]
+        cy2, sy2 = cos_y[2, j - j0], sin_y[2, j - j0]
         k0, k1 = lo[j] - i0, hi[j] - i0
         row = dev[j, lo[j] : hi[j]]
         xs = dxs[k0:k1]
-        c0, c1, c2_ = cos_x32[0, k0:k1], cos_x32[1, k0:k1], cos_x32[2, k0:k1]
-        s0, s1, s2_ = sin_x32[0, k0:k1], sin_x32[1, k0:k1], sin_x32[2, k0:k1]
+        c0, c1, c2_ = cos_x[0, k0:k1], cos_x[1, k0:k1], cos_x[2, k0:k1]
+        s0, s1, s2_ = sin_x[0, k0:k1], sin_x[1, k0:k1], sin_x[2, k0:k1]
         for k in range(k1 - k0):
             dx = xs[k]
             u = c * dx + s * dy  # body frame
